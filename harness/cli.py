@@ -1,0 +1,66 @@
+"""The ``harness`` command line: one sub-command module per concern, registered here.
+
+Each sub-command module exposes ``register(subparsers)`` which adds its parser and
+sets ``func`` (called with the parsed args, returning an exit code).
+Errors the user can fix (``UserError`` and its kin) end with a message, never a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import logging
+import sys
+
+from .errors import UserError
+
+#: Modules that contribute sub-commands, in the order shown by --help.
+COMMAND_MODULES = (
+    "harness.dem.cli",
+    "harness.dataset_cli",
+    "harness.inference.cli",
+    "harness.scenarios.cli",
+    "harness.measured.cli",
+    "harness.figures.cli",
+)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="harness",
+        description="Ground-truth benchmark harness for granular force inference "
+        "(Lee & Hurley, PRE 105, 064902, 2022).",
+    )
+    parser.add_argument("-v", "--verbose", action="store_true", help="log progress details")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for name in COMMAND_MODULES:
+        try:
+            module = importlib.import_module(name)
+        except ModuleNotFoundError as err:
+            if err.name and name.startswith(err.name):  # part not built yet
+                continue
+            raise
+        module.register(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING,
+                        format="%(levelname)s %(name)s: %(message)s")
+    if not getattr(args, "func", None):
+        parser.print_help()
+        return 2
+    try:
+        return int(args.func(args) or 0)
+    except UserError as err:
+        print(f"harness {args.command}: error: {err}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

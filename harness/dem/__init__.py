@@ -1,0 +1,1 @@
+"""Ground truth from LIGGGHTS: configs, decks, the runner and dataset assembly."""

@@ -1,0 +1,122 @@
+"""Turn one stage's LIGGGHTS dumps into a ground-truth Dataset (spec section 6).
+
+Pair contacts: p = atom i, q = atom j, force on i, normal (c_i - c_j)/|c_i - c_j|,
+contact point as LIGGGHTS reports it (the midpoint of the centres, consistent with its
+torques). Wall contacts: point = particle centre projected on the wall, normal = the
+wall's normal into the packing; entries of one particle on several triangles of the same
+wall are summed; at a frictionless wall the force is projected on the normal.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from ..conventions import WALL
+from ..dataset import Dataset
+from ..io.liggghts_dump import DumpFormatError, DumpFrame, read_last_frame
+from ..operators import stresses_from_forces
+from .config import DemConfig
+from .deck import WALLS, wall
+
+PAIR = {"pos_i": (1, 2, 3), "pos_j": (4, 5, 6), "id_i": 7, "id_j": 8, "periodic": 9,
+        "force": (10, 11, 12), "point": (23, 24, 25)}
+WALLC = {"point": (1, 2, 3), "pos": (4, 5, 6), "mesh": 7, "tri": 8, "id": 9, "force": (10, 11, 12)}
+
+
+def _cols(frame: DumpFrame, compute: str, idx) -> np.ndarray:
+    names = [f"c_{compute}[{i}]" for i in np.atleast_1d(idx)]
+    out = frame.columns_of(*names)
+    return out[:, 0] if np.isscalar(idx) else out
+
+
+def _indices(frame: DumpFrame, ids: np.ndarray, index_of: dict, what: str) -> np.ndarray:
+    ids = ids.astype(np.int64)
+    known = np.isin(ids, np.fromiter(index_of, np.int64))
+    if not known.all():
+        row = int(np.flatnonzero(~known)[0])
+        raise DumpFormatError(
+            f"{frame.path}: line {frame.line_of_row(row)}: {what} {ids[row]} is not an atom of the atom dump"
+        )
+    lookup = np.vectorize(index_of.__getitem__, otypes=[np.int64])
+    return lookup(ids) if len(ids) else ids
+
+
+def assemble_stage(stage_dir: Path, cfg: DemConfig, wall_positions: dict[str, float],
+                   meta: dict) -> Dataset:
+    """Dataset of one relaxed stage folder (atoms.dump, pairs.dump, walls.dump)."""
+    atoms = read_last_frame(stage_dir / "atoms.dump")
+    pairs = read_last_frame(stage_dir / "pairs.dump")
+    walls = read_last_frame(stage_dir / "walls.dump")
+    for frame in (pairs, walls):
+        if frame.timestep != atoms.timestep:
+            raise DumpFormatError(f"{frame.path}: last timestep {frame.timestep} differs from the atom dump's "
+                                  f"{atoms.timestep} ({atoms.path})")
+    meta = {**meta, "loading": {**meta.get("loading", {}), "dump_timestep": atoms.timestep}}
+    order = np.argsort(atoms.column("id"))
+    ids = atoms.column("id")[order].astype(np.int64)
+    index_of = {int(i): k for k, i in enumerate(ids)}
+    centre = atoms.columns_of("x", "y", "z")[order]
+    radius = atoms.column("radius")[order]
+
+    # pair contacts
+    if np.any(_cols(pairs, "pgl", PAIR["periodic"]) != 0):
+        raise DumpFormatError(f"{pairs.path}: periodic contacts are not supported (walls bound the box)")
+    p_pair = _indices(pairs, _cols(pairs, "pgl", PAIR["id_i"]), index_of, "atom id")
+    q_pair = _indices(pairs, _cols(pairs, "pgl", PAIR["id_j"]), index_of, "atom id")
+    f_pair = _cols(pairs, "pgl", PAIR["force"])
+    x_pair = _cols(pairs, "pgl", PAIR["point"])
+    d = centre[p_pair] - centre[q_pair]
+    n_pair = d / np.linalg.norm(d, axis=1, keepdims=True)
+
+    # wall contacts, summed over the triangles of one wall
+    p_wall = _indices(walls, _cols(walls, "wgl", WALLC["id"]), index_of, "atom id")
+    mesh = _cols(walls, "wgl", WALLC["mesh"]).astype(np.int64)
+    if np.any((mesh < 0) | (mesh >= len(WALLS))):
+        row = int(np.flatnonzero((mesh < 0) | (mesh >= len(WALLS)))[0])
+        raise DumpFormatError(f"{walls.path}: line {walls.line_of_row(row)}: unknown mesh index {mesh[row]}")
+    key, inverse = np.unique(p_wall * len(WALLS) + mesh, return_inverse=True)
+    f_wall = np.zeros((len(key), 3))
+    np.add.at(f_wall, inverse, _cols(walls, "wgl", WALLC["force"]))
+    p_w, mesh_w = key // len(WALLS), key % len(WALLS)
+    wall_normal = np.array([[(1.0 if wall(w).axis == a else 0.0) * (-1.0 if wall(w).high else 1.0)
+                             for a in range(3)] for w in WALLS])
+    level = np.array([wall_positions.get(w, cfg.box_edge_m if wall(w).high else 0.0) for w in WALLS])
+    wall_point = wall_normal * 0.0
+    for k, w in enumerate(WALLS):
+        wall_point[k, wall(w).axis] = level[k]
+    n_w = wall_normal[mesh_w]
+    x_w = centre[p_w].copy()
+    axis = np.array([wall(w).axis for w in WALLS])[mesh_w]
+    x_w[np.arange(len(key)), axis] = level[mesh_w]
+    if cfg.friction_pw == 0.0:
+        f_wall = np.sum(f_wall * n_w, axis=1, keepdims=True) * n_w
+
+    n_pp = len(p_pair)
+    ds = Dataset(
+        particle_id=ids, centre_m=centre, radius_m=radius,
+        volume_m3=4.0 / 3.0 * np.pi * radius**3,
+        stress_pa=np.zeros((len(ids), 6)),
+        contact_p=np.concatenate([p_pair, p_w]),
+        contact_q=np.concatenate([q_pair, np.full(len(key), WALL)]),
+        contact_wall=np.concatenate([np.full(n_pp, WALL), mesh_w]),
+        contact_point_m=np.vstack([x_pair, x_w]),
+        contact_normal=np.vstack([n_pair, n_w]),
+        contact_friction=np.concatenate([np.full(n_pp, cfg.friction_pp), np.full(len(key), cfg.friction_pw)]),
+        force_n=np.vstack([f_pair, f_wall]),
+        wall_name=WALLS, wall_normal=wall_normal, wall_point_m=wall_point, meta=meta,
+    )
+    return ds.replace(stress_pa=stresses_from_forces(ds, ds.force_n))
+
+
+def atom_force_mismatch(stage_dir: Path, ds: Dataset) -> float:
+    """max |sum of dumped contact forces - per-atom force fx fy fz| / <|f|> (a cross-check)."""
+    atoms = read_last_frame(stage_dir / "atoms.dump")
+    order = np.argsort(atoms.column("id"))
+    f_atom = atoms.columns_of("fx", "fy", "fz")[order]
+    total = np.zeros_like(f_atom)
+    np.add.at(total, ds.contact_p, ds.force_n)
+    pair = ds.contact_q >= 0
+    np.add.at(total, ds.contact_q[pair], -ds.force_n[pair])
+    return float(np.abs(total - f_atom).max() / np.linalg.norm(ds.force_n, axis=1).mean())

@@ -1,0 +1,78 @@
+"""Build the shipped ground-truth datasets listed in liggghts_inputs/datasets.toml."""
+
+from __future__ import annotations
+
+import logging
+import shutil
+import tomllib
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from pathlib import Path
+
+import pandas as pd
+
+from ..errors import UserError
+from .config import DemConfig
+from .deck import TEMPLATE_DIR
+from .runner import DEFAULT_CACHE, THERMO_FILE, DemRunError, run_dem
+
+log = logging.getLogger(__name__)
+
+DATASET_SPEC = TEMPLATE_DIR / "datasets.toml"
+
+
+def dataset_name(cfg: DemConfig, pressure_pa: float, variant: str | None = None) -> str:
+    parts = [cfg.geometry] + ([variant] if variant else [])
+    return "_".join(parts) + f"_E{cfg.youngs_modulus_pa / 1e9:g}GPa_P{pressure_pa / 1e6:g}MPa"
+
+
+def load_spec(path: Path = DATASET_SPEC) -> list[tuple[str | None, DemConfig]]:
+    try:
+        runs = tomllib.loads(path.read_text())["run"]
+    except (FileNotFoundError, KeyError, tomllib.TOMLDecodeError) as err:
+        raise UserError(f"{path}: cannot read the [[run]] list ({err})") from None
+    out = []
+    for k, run in enumerate(runs):
+        run = dict(run)
+        variant = run.pop("variant", None)
+        out.append((variant, DemConfig.from_dict(run, source=f"{path} [[run]] #{k + 1}")))
+    return out
+
+
+def _build_one(variant: str | None, cfg: DemConfig, out_dir: Path, cache_dir: Path) -> list[str]:
+    result = run_dem(cfg, cache_dir=cache_dir, progress=False)
+    names = []
+    for ds in result.datasets:
+        name = dataset_name(cfg, ds.meta["loading"]["pressure_pa"], variant)
+        target = out_dir / name
+        if target.exists():
+            shutil.rmtree(target)
+        ds.replace(meta={**ds.meta, "name": name}).save(target)
+        thermo = pd.read_csv(result.folder / THERMO_FILE)
+        thermo[thermo["Step"] <= ds.meta["loading"]["dump_timestep"]].to_csv(target / THERMO_FILE, index=False)
+        names.append(name)
+    return names
+
+
+def build_datasets(out_dir: Path, *, spec: Path = DATASET_SPEC, cache_dir: Path = DEFAULT_CACHE,
+                   jobs: int = 2, only: str | None = None, progress: bool = True) -> dict[str, list[str]]:
+    """Run (or fetch from the cache) every listed run; save its stages under out_dir.
+
+    Returns {run label: dataset names or ['FAILED: reason']}; a failing run is recorded,
+    not fatal, so one stubborn packing never costs the others.
+    """
+    from tqdm.auto import tqdm
+
+    todo = [(v, c) for v, c in load_spec(spec)
+            if only is None or only in dataset_name(c, c.pressures_pa[0], v)]
+    results: dict[str, list[str]] = {}
+    with ProcessPoolExecutor(max_workers=jobs) as pool:
+        futures = {pool.submit(_build_one, v, c, out_dir, cache_dir): dataset_name(c, c.pressures_pa[-1], v)
+                   for v, c in todo}
+        for fut in tqdm(as_completed(futures), total=len(futures), desc="DEM runs", disable=not progress):
+            label = futures[fut]
+            try:
+                results[label] = fut.result()
+            except DemRunError as err:
+                log.warning("%s failed: %s", label, err)
+                results[label] = [f"FAILED: {err}"]
+    return results

@@ -1,0 +1,76 @@
+"""``harness dem run``: run LIGGGHTS for a config and keep the accepted datasets."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+from .config import GEOMETRIES, DemConfig
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    dem = sub.add_parser("dem", help="run LIGGGHTS compressions (ground truth)",
+                         description="Run LIGGGHTS compressions that produce ground-truth datasets.")
+    dsub = dem.add_subparsers(dest="dem_command", metavar="ACTION")
+    run = dsub.add_parser(
+        "run", help="render the deck, run LIGGGHTS, accept or retry, cache the datasets",
+        description="Render the compression deck from a config, run LIGGGHTS, check static equilibrium on "
+        "the dumps (relax longer, then retry with another seed when it is not met) and cache the accepted "
+        "datasets under a key hashed from the config, the templates and the LIGGGHTS version.")
+    run.add_argument("--config", type=Path, help="TOML file of DemConfig fields (a [dem] table or top level)")
+    run.add_argument("--geometry", choices=GEOMETRIES)
+    run.add_argument("--pressure", type=float, nargs="+", metavar="PA", help="target pressure(s), Pa, in stages")
+    run.add_argument("--n-particles", type=int)
+    run.add_argument("--youngs-modulus", type=float, metavar="PA")
+    run.add_argument("--size-ratio", type=float, help="bidisperse radius ratio (1 = monodisperse)")
+    run.add_argument("--box-edge", type=float, metavar="M")
+    run.add_argument("--seed", type=int)
+    run.add_argument("--np", type=int, default=1, dest="n_procs", help="MPI ranks (mpirun -np N)")
+    run.add_argument("--timeout", type=float, default=3600.0, metavar="S", help="per LIGGGHTS attempt")
+    run.add_argument("--attempts", type=int, default=3, help="relax-longer and reseeded retries in all")
+    run.add_argument("--cache", type=Path, default=None, help="cache folder (default ./runs)")
+    run.add_argument("--save", type=Path, nargs="*", metavar="DIR",
+                     help="also copy each stage's dataset to these folders (one per pressure)")
+    run.add_argument("--json", action="store_true", help="print a JSON summary")
+    run.set_defaults(func=_run)
+    dem.set_defaults(func=lambda args: dem.print_help() or 2)
+
+
+def config_from_args(args: argparse.Namespace) -> DemConfig:
+    cfg = DemConfig.from_toml(args.config) if args.config else DemConfig()
+    changes = {"geometry": args.geometry, "n_particles": args.n_particles,
+               "youngs_modulus_pa": args.youngs_modulus, "size_ratio": args.size_ratio,
+               "box_edge_m": args.box_edge, "seed": args.seed,
+               "pressures_pa": tuple(args.pressure) if args.pressure else None}
+    return DemConfig.from_dict({**cfg.to_dict(), **{k: v for k, v in changes.items() if v is not None}})
+
+
+def _run(args: argparse.Namespace) -> int:
+    from ..errors import UserError
+    from .runner import DEFAULT_CACHE, run_dem
+
+    cfg = config_from_args(args)
+    result = run_dem(cfg, cache_dir=args.cache or DEFAULT_CACHE, n_procs=args.n_procs,
+                     timeout_s=args.timeout, max_attempts=args.attempts, progress=not args.json)
+    if args.save:
+        if len(args.save) != len(result.datasets):
+            raise UserError(f"--save got {len(args.save)} folders for {len(result.datasets)} stages")
+        for ds, path in zip(result.datasets, args.save):
+            ds.replace(meta={**ds.meta, "name": path.name}).save(path)
+    summary = {
+        "folder": str(result.folder), "cached": result.cached, "attempts": len(result.attempts),
+        "stages": [{"pressure_pa": ds.meta["loading"]["pressure_pa"], "n_particles": ds.n_particles,
+                    "n_contacts": ds.n_contacts, **{k: ds.meta["equilibrium"][k] for k in
+                                                    ("equilibrium_residual", "max_force_residual", "n_rattlers")}}
+                   for ds in result.datasets],
+    }
+    if args.json:
+        print(json.dumps(summary, indent=2))
+    else:
+        state = "cached" if result.cached else f"accepted after {len(result.attempts)} attempt(s)"
+        print(f"{cfg.geometry} run {state}: {result.folder}")
+        for st in summary["stages"]:
+            print(f"  {st['pressure_pa']:.3g} Pa: {st['n_particles']} particles, {st['n_contacts']} contacts, "
+                  f"|K_eq f|/|K_st f| = {st['equilibrium_residual']:.2e}, rattlers {st['n_rattlers']}")
+    return 0

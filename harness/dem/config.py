@@ -1,0 +1,151 @@
+"""The DEM configuration: every physical and numerical parameter of a compression run.
+
+Defaults are the paper's set-up (spec section 6): 591 spheres of radius 0.5 mm in a
+10 mm cube, rho = 2500 kg/m^3, E = 1 GPa, nu = 0.2, e = 0.1, mu_pp = 0.4, mu_pw = 0.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from ..errors import UserError
+
+GEOMETRIES = ("uniaxial", "triaxial")
+
+
+@dataclass(frozen=True)
+class DemConfig:
+    """One LIGGGHTS compression run, loaded in stages (one snapshot per pressure)."""
+
+    geometry: str = "uniaxial"
+    pressures_pa: tuple[float, ...] = (1.0e5,)
+    n_particles: int = 591
+    radius_m: float = 5.0e-4
+    #: radius of the large species / radius_m; 1.0 = monodisperse (number fraction 1:1)
+    size_ratio: float = 1.0
+    density_kg_m3: float = 2500.0
+    youngs_modulus_pa: float = 1.0e9
+    poisson_ratio: float = 0.2
+    restitution: float = 0.1
+    friction_pp: float = 0.4
+    friction_pw: float = 0.0
+    box_edge_m: float = 0.01
+    seed: int = 1
+    #: time step = safety x Rayleigh time of the smallest particle
+    timestep_safety: float = 0.12
+    #: servo wall speed limit (m/s); None = 0.1 m/s x sqrt(E / 1 GPa), a fixed wall
+    #: displacement per Rayleigh time whatever the stiffness
+    servo_vel_max_m_s: float | None = None
+    servo_kp: float = 1.0
+    #: viscous damping time constant while relaxing, in time steps
+    damping_steps: float = 300.0
+    #: relaxation is checked every chunk_steps; a stage gives up after max_stage_steps
+    chunk_steps: int = 5000
+    max_stage_steps: int = 1_500_000
+    #: damped steps with the servo walls held still, after the rest criterion is met
+    settle_steps: int = 20000
+    #: rest when KE < ke_tol x (P V_box) (P/E) and every servo force is within force_tol
+    ke_tol: float = 1e-17
+    force_tol: float = 1e-9
+    thermo_every: int = 2000
+
+    def __post_init__(self) -> None:
+        if self.geometry not in GEOMETRIES:
+            raise UserError(f"geometry must be one of {GEOMETRIES}, not {self.geometry!r}")
+        if not self.pressures_pa or any(p <= 0 for p in self.pressures_pa):
+            raise UserError(f"pressures_pa must be a non-empty list of positive values, got {self.pressures_pa}")
+        if list(self.pressures_pa) != sorted(self.pressures_pa):
+            raise UserError(f"pressures_pa must increase (one run loads in stages): {self.pressures_pa}")
+        for name in ("n_particles", "radius_m", "density_kg_m3", "youngs_modulus_pa", "box_edge_m",
+                     "timestep_safety", "chunk_steps", "max_stage_steps"):
+            if not getattr(self, name) > 0:
+                raise UserError(f"{name} must be positive, got {getattr(self, name)}")
+        if self.size_ratio < 1.0:
+            raise UserError(f"size_ratio must be >= 1 (large / small radius), got {self.size_ratio}")
+        object.__setattr__(self, "pressures_pa", tuple(float(p) for p in self.pressures_pa))
+
+    # ---- derived numbers --------------------------------------------------------------
+
+    @property
+    def shear_modulus_pa(self) -> float:
+        return self.youngs_modulus_pa / (2.0 * (1.0 + self.poisson_ratio))
+
+    @property
+    def rayleigh_time_s(self) -> float:
+        """Rayleigh wave time of the smallest sphere: pi R sqrt(rho/G) / (0.1631 nu + 0.8766)."""
+        return (math.pi * self.radius_m * math.sqrt(self.density_kg_m3 / self.shear_modulus_pa)
+                / (0.1631 * self.poisson_ratio + 0.8766))
+
+    @property
+    def timestep_s(self) -> float:
+        return self.timestep_safety * self.rayleigh_time_s
+
+    @property
+    def vel_max_m_s(self) -> float:
+        if self.servo_vel_max_m_s is not None:
+            return self.servo_vel_max_m_s
+        return 0.1 * math.sqrt(self.youngs_modulus_pa / 1.0e9)
+
+    @property
+    def damping_kg_s(self) -> float:
+        """fix viscous gamma giving the smallest sphere a time constant of damping_steps steps."""
+        mass = self.density_kg_m3 * 4.0 / 3.0 * math.pi * self.radius_m**3
+        return mass / (self.damping_steps * self.timestep_s)
+
+    @property
+    def liggghts_seeds(self) -> tuple[int, int, int, int]:
+        """Four distinct primes > 10000 from the seed (LIGGGHTS wants a distinct prime per fix)."""
+        start = 10007 + 7919 * self.seed
+        primes: list[int] = []
+        n = start
+        while len(primes) < 4:
+            if all(n % d for d in range(2, int(n**0.5) + 1)):
+                primes.append(n)
+            n += 1
+        return tuple(primes)  # type: ignore[return-value]
+
+    # ---- (de)serialisation ------------------------------------------------------------
+
+    def to_dict(self) -> dict[str, Any]:
+        d = dataclasses.asdict(self)
+        d["pressures_pa"] = list(self.pressures_pa)
+        return d
+
+    def key(self, *extra: str) -> str:
+        """Hash of the config and of anything else the run depends on (template, version)."""
+        blob = json.dumps(self.to_dict(), sort_keys=True) + "".join(extra)
+        return hashlib.sha256(blob.encode()).hexdigest()[:16]
+
+    def with_(self, **changes: Any) -> "DemConfig":
+        return dataclasses.replace(self, **changes)
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any], source: str = "config") -> "DemConfig":
+        known = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(data) - known)
+        if unknown:
+            raise UserError(f"{source}: unknown DEM parameter(s) {unknown}; known: {sorted(known)}")
+        if "pressures_pa" in data:
+            data = {**data, "pressures_pa": tuple(data["pressures_pa"])}
+        try:
+            return cls(**data)
+        except TypeError as err:
+            raise UserError(f"{source}: {err}") from None
+
+    @classmethod
+    def from_toml(cls, path: str | Path) -> "DemConfig":
+        path = Path(path)
+        try:
+            data = tomllib.loads(path.read_text())
+        except FileNotFoundError:
+            raise UserError(f"{path}: no such config file") from None
+        except tomllib.TOMLDecodeError as err:
+            raise UserError(f"{path}: {err}") from None
+        return cls.from_dict(data.get("dem", data), source=str(path))

@@ -1,0 +1,153 @@
+"""Render a DemConfig into a LIGGGHTS run folder: the deck and the six STL walls.
+
+Templates live in liggghts_inputs/ and use ``@@{field}`` fields (``$`` is LIGGGHTS's own).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import string
+from dataclasses import dataclass
+from pathlib import Path
+
+from .config import DemConfig
+
+TEMPLATE_DIR = Path(__file__).resolve().parents[2] / "liggghts_inputs"
+DECK_NAME = "in.compress"
+#: walls in the order of the wall/gran meshes list (the mesh index of wall dumps)
+WALLS = ("xlo", "xhi", "ylo", "yhi", "zlo", "zhi")
+#: wall overhang beyond the cube edges, in units of the cube edge
+OVERHANG = 0.1
+FLOAT = "%.16e"
+PAIR_COLUMNS = 25  # pos(6) id(3) force(3) force_normal(3) force_tangential(3) torque(3) delta(1) contactPoint(3)
+WALL_COLUMNS = 12  # pos(6) id(3) force(3)
+
+
+class _Template(string.Template):
+    delimiter = "@"
+
+
+@dataclass(frozen=True)
+class Wall:
+    name: str
+    axis: int  # 0, 1, 2
+    high: bool  # the +x_i wall (moves inwards when it is a servo)
+
+
+def servo_walls(geometry: str) -> tuple[str, ...]:
+    """Stress-controlled walls: +x3 for uniaxial, +x1, +x2, +x3 for triaxial."""
+    return ("zhi",) if geometry == "uniaxial" else ("xhi", "yhi", "zhi")
+
+
+def wall(name: str) -> Wall:
+    return Wall(name, "xyz".index(name[0]), name.endswith("hi"))
+
+
+def template_hash() -> str:
+    """Hash of the deck templates (part of every run's cache key)."""
+    h = hashlib.sha256()
+    for path in sorted(TEMPLATE_DIR.glob("*.in")):
+        h.update(path.name.encode() + path.read_bytes())
+    return h.hexdigest()[:16]
+
+
+def stl_square(w: Wall, edge_m: float) -> str:
+    """ASCII STL of a square wall plane at 0 or edge_m, overhanging the cube."""
+    lo, hi = -OVERHANG * edge_m, (1 + OVERHANG) * edge_m
+    level = edge_m if w.high else 0.0
+    u, v = [a for a in range(3) if a != w.axis]
+    corners = []
+    for cu, cv in ((lo, lo), (hi, lo), (hi, hi), (lo, hi)):
+        p = [0.0, 0.0, 0.0]
+        p[w.axis], p[u], p[v] = level, cu, cv
+        corners.append(p)
+
+    def facet(a, b, c):
+        verts = "".join(f"      vertex {x:.12e} {y:.12e} {z:.12e}\n" for x, y, z in (a, b, c))
+        return f"  facet normal 0 0 0\n    outer loop\n{verts}    endloop\n  endfacet\n"
+
+    a, b, c, d = corners
+    return f"solid {w.name}\n{facet(a, b, c)}{facet(a, c, d)}endsolid {w.name}\n"
+
+
+def _servo_lines(cfg: DemConfig) -> tuple[str, str, str, str]:
+    """(wall fixes, servo variables, thermo columns, end-of-stage print) of the geometry."""
+    L = cfg.box_edge_m
+    servos = servo_walls(cfg.geometry)
+    fixes, variables, thermo, prints, errors = [], [], [], [], []
+    for name in WALLS:
+        w = wall(name)
+        if name not in servos:
+            fixes.append(f"fix {name} all mesh/surface/stress file {name}.stl type 2")
+            continue
+        axis = " ".join("1" if a == w.axis else "0" for a in range(3))
+        com = " ".join(f"{(L if a == w.axis else L / 2):.12e}" for a in range(3))
+        fixes.append(
+            f"fix {name} all mesh/surface/stress/servo file {name}.stl type 2 com {com} "
+            f"ctrlPV force axis {axis} target_val v_target_{name} "
+            f"vel_max {cfg.vel_max_m_s:.12e} kp {cfg.servo_kp}"
+        )
+        # components 1-3: force on the mesh, 7-9: its reference point (the wall position)
+        variables.append(f"variable pos_{name} equal f_{name}[{7 + w.axis}]")
+        variables.append(f"variable fw_{name} equal f_{name}[{1 + w.axis}]")
+    for name in servos:
+        w = wall(name)
+        # current loaded face: product of the other two extents (lo walls sit at 0)
+        sides = [f"v_pos_{n}" if n in servos else f"{L:.12e}" for n in WALLS[1::2] if wall(n).axis != w.axis]
+        variables.append(f"variable area_{name} equal {'*'.join(sides)}")
+        variables.append(f"variable target_{name} equal -v_P*v_area_{name}")
+        errors.append(f"abs(v_fw_{name}+v_target_{name})/(v_P*v_area_{name})")
+        thermo += [f"v_pos_{name}", f"v_fw_{name}"]
+        prints.append(f"{name}=${{pos_{name}}},${{fw_{name}}}")
+    variables.append(f"variable ferr equal {'+'.join(errors)}")
+    return "\n".join(fixes), "\n".join(variables), " ".join(thermo), " ".join(prints)
+
+
+def render(cfg: DemConfig, run_dir: Path) -> Path:
+    """Write the deck and wall meshes of ``cfg`` into ``run_dir``; return the deck path."""
+    run_dir.mkdir(parents=True, exist_ok=True)
+    L = cfg.box_edge_m
+    for name in WALLS:
+        (run_dir / f"{name}.stl").write_text(stl_square(wall(name), L))
+    wall_fixes, servo_variables, thermo_walls, walls_print = _servo_lines(cfg)
+    stage_template = _Template((TEMPLATE_DIR / "stage.in").read_text())
+    box_volume = L**3
+    stages = []
+    for k, p in enumerate(cfg.pressures_pa):
+        stage_dir = f"stage{k}"
+        (run_dir / stage_dir).mkdir(exist_ok=True)
+        stages.append(stage_template.substitute(
+            k=k, pressure=f"{p:.12e}", gamma=f"{cfg.damping_kg_s:.12e}",
+            max_chunks=max(1, cfg.max_stage_steps // cfg.chunk_steps), chunk_steps=cfg.chunk_steps,
+            ke_tol=f"{cfg.ke_tol * p * box_volume * p / cfg.youngs_modulus_pa:.6e}",
+            force_tol=f"{cfg.force_tol:.6e}", stage_dir=stage_dir,
+            atom_floats=" ".join([FLOAT] * 17),
+            pair_columns=" ".join(f"c_pgl[{i}]" for i in range(1, PAIR_COLUMNS + 1)),
+            pair_format=" ".join([FLOAT] * 6 + ["%.0f"] * 3 + [FLOAT] * 16),
+            wall_columns=" ".join(f"c_wgl[{i}]" for i in range(1, WALL_COLUMNS + 1)),
+            wall_format=" ".join([FLOAT] * 6 + ["%.0f"] * 3 + [FLOAT] * 3),
+            walls_print=walls_print, settle_steps=cfg.settle_steps,
+            servo_stop="\n".join(f"fix_modify {w} servo/integrate stop" for w in servo_walls(cfg.geometry)),
+            servo_start="\n".join(f"fix_modify {w} servo/integrate start" for w in servo_walls(cfg.geometry)),
+        ))
+    r_large = cfg.radius_m * cfg.size_ratio
+    mono = cfg.size_ratio == 1.0
+    seeds = cfg.liggghts_seeds
+    margin = 0.2 * L
+    deck = _Template((TEMPLATE_DIR / "compress.in").read_text()).substitute(
+        geometry=cfg.geometry, n_particles=cfg.n_particles,
+        dom_lo=f"{-margin:.12e}", dom_hi=f"{L + margin:.12e}",
+        skin=f"{0.4 * cfg.radius_m:.12e}",
+        E=f"{cfg.youngs_modulus_pa:.12e}", nu=cfg.poisson_ratio, e=cfg.restitution,
+        mu_pp=cfg.friction_pp, mu_pw=cfg.friction_pw, dt=f"{cfg.timestep_s:.12e}",
+        wall_fixes=wall_fixes, L=f"{L:.12e}", rho=cfg.density_kg_m3,
+        seed1=seeds[0], seed2=seeds[1], seed3=seeds[2], seed4=seeds[3],
+        r_small=f"{cfg.radius_m:.12e}", r_large=f"{r_large:.12e}",
+        frac_small=1.0 if mono else 0.5, frac_large=0.0 if mono else 0.5,
+        first_pressure=f"{cfg.pressures_pa[0]:.12e}",
+        servo_variables=servo_variables, thermo_walls=thermo_walls,
+        thermo_every=cfg.thermo_every, stages="\n".join(stages),
+    )
+    path = run_dir / DECK_NAME
+    path.write_text(deck)
+    return path

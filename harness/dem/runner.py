@@ -1,0 +1,242 @@
+"""Run LIGGGHTS on a rendered deck, accept or retry, and cache the ground-truth datasets.
+
+``run_dem(cfg)`` renders the deck into ``<cache>/<key>/attempt<k>/``, runs ``liggghts``
+(under ``mpirun`` for ``n_procs > 1``) with a timeout and a progress bar, assembles each
+stage into a Dataset, measures equilibrium on it and, when it is not met, relaxes longer
+(tighter rest criteria) and then retries with another seed. The accepted datasets are
+saved under ``<cache>/<key>/stage<k>/``; asking again for the same key costs nothing.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import os
+import shutil
+import subprocess
+import tempfile
+import time
+from collections import deque
+from dataclasses import dataclass, field
+from functools import lru_cache
+from pathlib import Path
+
+from ..dataset import Dataset
+from ..equilibrium import equilibrium_report
+from ..errors import UserError
+from ..io.liggghts_log import read_markers, read_thermo
+from ..provenance import provenance
+from .assemble import assemble_stage, atom_force_mismatch
+from .config import DemConfig
+from .deck import DECK_NAME, WALLS, render, servo_walls, template_hash
+
+log = logging.getLogger(__name__)
+
+LIGGGHTS = os.environ.get("HARNESS_LIGGGHTS", "liggghts")
+INSTALL_HINT = ("install it with: apt-get update && apt-get install -y --no-install-recommends liggghts "
+                "(Debian's LIGGGHTS 3.8.0), or set HARNESS_LIGGGHTS to the binary")
+DEFAULT_CACHE = Path(os.environ.get("HARNESS_DEM_CACHE", Path.cwd() / "runs"))
+THERMO_FILE = "thermo.csv"  # the run's thermo table (loading history), beside its stage datasets
+GLOBAL_TOL = 1e-6
+PARTICLE_TOL = 1e-5
+
+
+class DemRunError(UserError):
+    """LIGGGHTS failed, timed out, lost atoms, or never reached equilibrium."""
+
+
+@dataclass
+class DemResult:
+    """Accepted stage datasets of one run, and how they were obtained."""
+
+    config: DemConfig
+    folder: Path
+    datasets: list[Dataset]
+    cached: bool
+    attempts: list[dict] = field(default_factory=list)
+
+
+@lru_cache(maxsize=1)
+def liggghts_version() -> str:
+    """The version line LIGGGHTS prints, e.g. 'LIGGGHTS-PUBLIC 3.8.0, compiled ...'."""
+    if shutil.which(LIGGGHTS) is None:
+        raise DemRunError(f"the LIGGGHTS binary {LIGGGHTS!r} was not found; {INSTALL_HINT}")
+    out = subprocess.run([LIGGGHTS, "-h"], capture_output=True, text=True, timeout=30, stdin=subprocess.DEVNULL,
+                         cwd=tempfile.gettempdir())  # it writes log.liggghts where it runs
+    first = (out.stdout or out.stderr).splitlines()[:1]
+    return first[0].removeprefix("LIGGGHTS (Version ").rstrip(")") if first else "unknown"
+
+
+def liggghts_available() -> bool:
+    try:
+        liggghts_version()
+        return True
+    except DemRunError:
+        return False
+
+
+def run_key(cfg: DemConfig) -> str:
+    return cfg.key(template_hash(), liggghts_version())
+
+
+def load_cached(cfg: DemConfig, cache_dir: Path = DEFAULT_CACHE) -> DemResult | None:
+    folder = cache_dir / run_key(cfg)
+    done = folder / "result.json"
+    if not done.is_file():
+        return None
+    info = json.loads(done.read_text())
+    datasets = [Dataset.load(folder / f"stage{k}") for k in range(len(cfg.pressures_pa))]
+    return DemResult(cfg, folder, datasets, cached=True, attempts=info["attempts"])
+
+
+def run_dem(cfg: DemConfig, *, cache_dir: Path = DEFAULT_CACHE, n_procs: int = 1, timeout_s: float = 3600.0,
+            max_attempts: int = 3, progress: bool = True) -> DemResult:
+    """Accepted ground-truth datasets (one per pressure stage) of ``cfg``, cached."""
+    cached = load_cached(cfg, cache_dir)
+    if cached is not None:
+        return cached
+    folder = cache_dir / run_key(cfg)
+    attempts: list[dict] = []
+    # attempt plan: as asked; relax longer (criteria 100x / 10x tighter); then new seeds
+    plan = [cfg, cfg.with_(ke_tol=cfg.ke_tol / 100, force_tol=cfg.force_tol / 10)]
+    plan += [cfg.with_(seed=cfg.seed + k) for k in range(1, max(1, max_attempts - 1))]
+    for k, attempt_cfg in enumerate(plan[:max_attempts]):
+        run_dir = folder / f"attempt{k}"
+        if run_dir.exists():
+            shutil.rmtree(run_dir)
+        started = time.time()
+        render(attempt_cfg, run_dir)
+        _run_liggghts(run_dir, attempt_cfg, n_procs=n_procs, timeout_s=timeout_s, progress=progress)
+        datasets, reports, reason = _assemble(run_dir, attempt_cfg)
+        attempts.append({"attempt": k, "seed": attempt_cfg.seed, "ke_tol": attempt_cfg.ke_tol,
+                         "force_tol": attempt_cfg.force_tol, "wall_seconds": round(time.time() - started, 1),
+                         "accepted": reason is None, "reason": reason, "equilibrium": reports})
+        if reason is None:
+            for s, ds in enumerate(datasets):
+                ds.replace(meta={**ds.meta, "attempts": attempts}).save(folder / f"stage{s}")
+            read_thermo(run_dir / "screen.log").to_csv(folder / THERMO_FILE, index=False)
+            (folder / "result.json").write_text(json.dumps({"config": cfg.to_dict(), "attempts": attempts}, indent=2))
+            result = load_cached(cfg, cache_dir)
+            assert result is not None
+            result.cached = False
+            return result
+        log.warning("attempt %d not accepted: %s", k, reason)
+    raise DemRunError(f"no attempt reached equilibrium ({len(attempts)} tried); see {folder}:\n"
+                      + "\n".join(f"  attempt {a['attempt']} (seed {a['seed']}): {a['reason']}" for a in attempts))
+
+
+def _command(n_procs: int) -> list[str]:
+    if n_procs <= 1:
+        return [LIGGGHTS, "-in", DECK_NAME]
+    mpirun = shutil.which("mpirun")
+    if mpirun is None:
+        raise DemRunError("mpirun not found (it comes with Debian's liggghts package: openmpi-bin)")
+    return [mpirun, "--allow-run-as-root", "--oversubscribe", "-np", str(n_procs), LIGGGHTS, "-in", DECK_NAME]
+
+
+def _run_liggghts(run_dir: Path, cfg: DemConfig, *, n_procs: int, timeout_s: float, progress: bool) -> None:
+    """Run the deck in ``run_dir``; raise DemRunError with the ERROR line and log tail."""
+    liggghts_version()  # clear error when the binary is missing
+    screen = run_dir / "screen.log"
+    tail: deque[str] = deque(maxlen=25)
+    bar = _progress_bar(cfg, progress)
+    started = time.time()
+    error_line = None
+    header: list[str] | None = None
+    with open(screen, "w") as out:
+        proc = subprocess.Popen(_command(n_procs), cwd=run_dir, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                                stdin=subprocess.DEVNULL, text=True, bufsize=1)
+        try:
+            for line in proc.stdout:  # type: ignore[union-attr]
+                out.write(line)
+                tail.append(line.rstrip())
+                fields = line.split()
+                if line.startswith("ERROR"):
+                    error_line = line.strip()
+                elif fields[:1] == ["Step"]:
+                    header = fields
+                elif header and len(fields) == len(header) and fields[0].isdigit():
+                    bar.thermo(dict(zip(header, fields)))
+                elif line.startswith("HARNESS STAGE") and fields[3] == "START":
+                    bar.stage(int(fields[2]))
+                if time.time() - started > timeout_s:
+                    proc.kill()
+                    raise DemRunError(f"LIGGGHTS timed out after {timeout_s:.0f} s in {run_dir}; last lines:\n"
+                                      + "\n".join(tail))
+            rc = proc.wait()
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+            bar.close()
+    if error_line or rc != 0:
+        what = error_line or f"LIGGGHTS exited with code {rc}"
+        raise DemRunError(f"{what}\n  run folder: {run_dir}\n  log tail:\n    " + "\n    ".join(tail))
+
+
+class _progress_bar:
+    """tqdm bar over stages with the step, kinetic energy and servo force error."""
+
+    def __init__(self, cfg: DemConfig, enabled: bool):
+        from tqdm.auto import tqdm
+
+        self.bar = tqdm(total=len(cfg.pressures_pa), desc=f"DEM {cfg.geometry}", unit="stage",
+                        disable=not enabled, leave=False)
+        self.current = -1
+
+    def stage(self, k: int) -> None:
+        if self.current >= 0:
+            self.bar.update(1)
+        self.current = k
+
+    def thermo(self, row: dict) -> None:
+        self.bar.set_postfix_str(f"stage {max(self.current, 0)} step {row.get('Step')} "
+                                 f"KE {float(row.get('KinEng', 'nan')):.2e} J ferr {float(row.get('ferr', 'nan')):.1e}")
+
+    def close(self) -> None:
+        self.bar.close()
+
+
+def _assemble(run_dir: Path, cfg: DemConfig) -> tuple[list[Dataset], list[dict], str | None]:
+    """Datasets and equilibrium figures of every stage, and why the attempt fails (or None)."""
+    markers = read_markers(run_dir / "screen.log")
+    inserted = next((int(m[1]) for m in markers if m[0] == "INSERTED"), 0)
+    if inserted != cfg.n_particles:
+        return [], [], (f"insertion placed {inserted} of {cfg.n_particles} particles "
+                        f"(box too small for a loose packing?)")
+    datasets, reports = [], []
+    reason = None
+    for k, pressure in enumerate(cfg.pressures_pa):
+        stage = [m for m in markers if m[:2] == ["STAGE", str(k)]]
+        relaxed = any(m[2] == "RELAXED" for m in stage)
+        dumped = next((m for m in stage if m[2] == "DUMPED"), None)
+        if dumped is None:
+            return datasets, reports, f"stage {k} wrote no dump"
+        fields = dict(item.split("=", 1) for item in dumped[3:])
+        walls = {name: float(v.split(",")[0]) for name, v in fields.items() if name in WALLS}
+        meta = {
+            "name": None,
+            "materials": {"youngs_modulus_pa": cfg.youngs_modulus_pa, "poisson_ratio": cfg.poisson_ratio,
+                          "density_kg_m3": cfg.density_kg_m3, "restitution": cfg.restitution,
+                          "friction_pp": cfg.friction_pp, "friction_pw": cfg.friction_pw},
+            "loading": {"geometry": cfg.geometry, "pressure_pa": pressure, "stage": k,
+                        "servo_walls": list(servo_walls(cfg.geometry)), "wall_positions_m": walls},
+            "provenance": {**provenance(), "dem_config": cfg.to_dict(), "seed": cfg.seed,
+                           "liggghts_version": liggghts_version(), "template_hash": template_hash(),
+                           "run_folder": str(run_dir)},
+        }
+        ds = assemble_stage(run_dir / f"stage{k}", cfg, walls, meta)
+        report = equilibrium_report(ds).to_dict()
+        report["relaxed_in_deck"] = relaxed
+        report["final_kinetic_energy_j"] = float(fields["ke"])
+        report["servo_force_error"] = float(fields["ferr"])
+        report["atom_force_mismatch"] = atom_force_mismatch(run_dir / f"stage{k}", ds)
+        ds = ds.replace(meta={**ds.meta, "equilibrium": report})
+        datasets.append(ds)
+        reports.append(report)
+        if reason is None and not (report["equilibrium_residual"] <= GLOBAL_TOL
+                                   and report["max_force_residual"] <= PARTICLE_TOL):
+            reason = (f"stage {k} ({pressure:g} Pa) not at rest: |K_eq f|/|K_st f| = "
+                      f"{report['equilibrium_residual']:.2e} (tol {GLOBAL_TOL:g}), worst particle force "
+                      f"residual {report['max_force_residual']:.2e} (tol {PARTICLE_TOL:g})"
+                      + ("" if relaxed else "; the deck's rest criterion was never met"))
+    return datasets, reports, reason

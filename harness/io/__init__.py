@@ -1,0 +1,1 @@
+"""Readers of LIGGGHTS output files (one module per format)."""

@@ -1,0 +1,118 @@
+"""Deck rendering, and end-to-end LIGGGHTS runs (skipped when the binary is absent)."""
+
+import json
+import time
+
+import pytest
+
+from harness.dem.config import DemConfig
+from harness.dem.deck import render, servo_walls
+from harness.dem.runner import DemRunError, run_dem
+from harness.errors import UserError
+
+from .datafiles import SMALL_CONFIG
+
+
+def test_deck_carries_every_parameter(tmp_path):
+    cfg = DemConfig(geometry="triaxial", pressures_pa=(1e5, 5e5, 1e6), youngs_modulus_pa=1e10, poisson_ratio=0.25,
+                    friction_pp=0.3, friction_pw=0.01, restitution=0.2, density_kg_m3=2600.0, size_ratio=1.4, seed=7)
+    deck = render(cfg, tmp_path).read_text()
+    assert "youngsModulus peratomtype 1.000000000000e+10 1.000000000000e+10" in deck
+    assert "poissonsRatio peratomtype 0.25 0.25" in deck
+    assert "coefficientFriction peratomtypepair 2 0.3 0.01 0.01 0.01" in deck
+    assert "coefficientRestitution peratomtypepair 2 0.2 0.2 0.2 0.2" in deck
+    assert f"timestep        {cfg.timestep_s:.12e}" in deck
+    assert f"radius constant {cfg.radius_m * 1.4:.12e}" in deck
+    assert deck.count("mesh/surface/stress/servo") == 3 and servo_walls("triaxial") == ("xhi", "yhi", "zhi")
+    assert all(f"HARNESS STAGE {k} START" in deck for k in range(3))
+    assert all((tmp_path / f"{w}.stl").is_file() for w in ("xlo", "xhi", "ylo", "yhi", "zlo", "zhi"))
+    assert "@{" not in deck.split("\n", 3)[3]
+
+
+def test_rayleigh_timestep():
+    cfg = DemConfig()
+    assert cfg.rayleigh_time_s == pytest.approx(4.23e-6, rel=1e-3)
+    assert DemConfig(youngs_modulus_pa=5e11).timestep_s == pytest.approx(cfg.timestep_s / 500**0.5)
+
+
+@pytest.mark.parametrize("bad", [dict(geometry="shear"), dict(pressures_pa=(1e6, 1e5)), dict(pressures_pa=()),
+                                 dict(size_ratio=0.5), dict(n_particles=0)])
+def test_bad_config_is_a_clear_error(bad):
+    with pytest.raises(UserError):
+        DemConfig(**bad)
+
+
+def test_unknown_config_key(tmp_path):
+    path = tmp_path / "c.toml"
+    path.write_text("[dem]\ngeometry = 'uniaxial'\nyoungs_modulus = 1e9\n")
+    with pytest.raises(UserError, match=r"c.toml: unknown DEM parameter\(s\) \['youngs_modulus'\]"):
+        DemConfig.from_toml(path)
+
+
+@pytest.mark.liggghts
+def test_small_packing_end_to_end_and_cached(tmp_path):
+    cfg = DemConfig(**SMALL_CONFIG)
+    started = time.time()
+    result = run_dem(cfg, cache_dir=tmp_path, progress=False)
+    assert time.time() - started < 60
+    assert not result.cached
+    (ds,) = result.datasets
+    assert ds.n_particles == 80
+    assert ds.meta["equilibrium"]["equilibrium_residual"] <= 1e-6
+    assert ds.meta["provenance"]["liggghts_version"].startswith("LIGGGHTS-PUBLIC 3.8.0")
+    started = time.time()
+    again = run_dem(cfg, cache_dir=tmp_path, progress=False)
+    assert again.cached and time.time() - started < 5
+    assert again.datasets[0].n_contacts == ds.n_contacts
+
+
+@pytest.mark.liggghts
+def test_state_not_at_rest_is_refused(tmp_path):
+    # stop the loading after 30,000 steps: the packing is still moving when dumped
+    cfg = DemConfig(**SMALL_CONFIG, chunk_steps=30000, max_stage_steps=30000, settle_steps=1)
+    with pytest.raises(DemRunError, match=r"not at rest: \|K_eq f\|/\|K_st f\| = .*rest criterion was never met"):
+        run_dem(cfg, cache_dir=tmp_path, progress=False, max_attempts=1)
+    attempts = list(tmp_path.glob("*/attempt0/screen.log"))
+    assert attempts and "NOTRELAXED" in attempts[0].read_text()
+
+
+@pytest.mark.liggghts
+def test_two_mpi_ranks(tmp_path):
+    result = run_dem(DemConfig(**SMALL_CONFIG), cache_dir=tmp_path, progress=False, n_procs=2)
+    assert "2 by 1 by 1 MPI" in (result.folder / "attempt0" / "screen.log").read_text() or \
+        "1 by 2 by 1 MPI" in (result.folder / "attempt0" / "screen.log").read_text() or \
+        "1 by 1 by 2 MPI" in (result.folder / "attempt0" / "screen.log").read_text()
+    assert result.datasets[0].meta["equilibrium"]["equilibrium_residual"] <= 1e-6
+
+
+@pytest.mark.liggghts
+def test_liggghts_error_is_reported(tmp_path, monkeypatch):
+    from harness.dem import runner
+
+    # an impossible deck: a negative Young's modulus is refused by LIGGGHTS itself
+    monkeypatch.setattr(runner, "render", lambda cfg, d: (render(cfg, d), (d / "in.compress").write_text(
+        (d / "in.compress").read_text().replace("youngsModulus peratomtype", "youngsModulus peratomtype -"))))
+    with pytest.raises(DemRunError, match=r"ERROR.*\n  run folder: .*\n  log tail:"):
+        run_dem(DemConfig(**SMALL_CONFIG), cache_dir=tmp_path, progress=False, max_attempts=1)
+
+
+def test_missing_binary_gives_install_hint(tmp_path, monkeypatch):
+    from harness.dem import runner
+
+    monkeypatch.setattr(runner, "LIGGGHTS", "liggghts-not-installed")
+    runner.liggghts_version.cache_clear()
+    try:
+        with pytest.raises(DemRunError, match="apt-get install -y --no-install-recommends liggghts"):
+            run_dem(DemConfig(**SMALL_CONFIG), cache_dir=tmp_path, progress=False)
+    finally:
+        runner.liggghts_version.cache_clear()
+
+
+def test_cli_help_for_every_command(capsys):
+    from harness.cli import main
+
+    for argv in (["--help"], ["dem", "run", "--help"], ["dataset", "info", "--help"], ["dataset", "list", "--help"]):
+        with pytest.raises(SystemExit) as exit_:
+            main(argv)
+        assert exit_.value.code == 0
+    assert "usage" in capsys.readouterr().out
