@@ -36,7 +36,8 @@ class Dataset:
     Contacts (N_c): ``contact_p`` / ``contact_q`` are particle *indices* (q = -1 for a
     wall contact, then ``contact_wall`` indexes ``wall_name``), ``contact_point_m``,
     ``contact_normal`` (unit, into p), ``contact_friction`` (mu used in the
-    constraints), ``force_n`` (N_c, 3) the force on p, or None when unknown.
+    constraints), ``force_n`` (N_c, 3) the force on p, or None when unknown,
+    ``contact_virtual`` (N_c,) bool, True for over-detected contacts (true force 0).
     Walls (N_w): ``wall_name``, ``wall_normal`` (unit, into the packing), ``wall_point_m``.
     ``meta``: materials, loading, provenance and equilibrium figures (JSON-able).
     """
@@ -53,6 +54,8 @@ class Dataset:
     contact_normal: np.ndarray
     contact_friction: np.ndarray
     force_n: np.ndarray | None
+    #: True for contacts that exist only in the measurement (over-detection); None = none
+    contact_virtual: np.ndarray | None = None
     wall_name: tuple[str, ...] = ()
     wall_normal: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
     wall_point_m: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
@@ -69,6 +72,13 @@ class Dataset:
     @property
     def is_wall_contact(self) -> np.ndarray:
         return self.contact_q == WALL
+
+    @property
+    def virtual_mask(self) -> np.ndarray:
+        """(N_c,) True for virtual (over-detected) contacts."""
+        if self.contact_virtual is None:
+            return np.zeros(self.n_contacts, bool)
+        return self.contact_virtual
 
     @property
     def youngs_modulus_pa(self) -> float:
@@ -88,6 +98,7 @@ class Dataset:
             contact_normal=self.contact_normal[keep],
             contact_friction=self.contact_friction[keep],
             force_n=None if self.force_n is None else self.force_n[keep],
+            contact_virtual=None if self.contact_virtual is None else self.contact_virtual[keep],
         )
 
     # ---- on-disk format -------------------------------------------------------------
@@ -117,6 +128,8 @@ class Dataset:
         )
         if self.force_n is not None:
             contacts["fx"], contacts["fy"], contacts["fz"] = self.force_n.T
+        if self.contact_virtual is not None:
+            contacts["virtual"] = self.contact_virtual
         walls = pd.DataFrame(
             {"name": list(self.wall_name),
              "nx": self.wall_normal[:, 0], "ny": self.wall_normal[:, 1], "nz": self.wall_normal[:, 2],
@@ -170,6 +183,7 @@ class Dataset:
             contact_normal=contacts[["nx", "ny", "nz"]].to_numpy(float),
             contact_friction=contacts["mu"].to_numpy(float),
             force_n=force,
+            contact_virtual=contacts["virtual"].to_numpy(bool) if "virtual" in contacts else None,
             wall_name=wall_names,
             wall_normal=walls[["nx", "ny", "nz"]].to_numpy(float),
             wall_point_m=walls[["x", "y", "z"]].to_numpy(float),
