@@ -1,0 +1,215 @@
+"""The figure of a scenario, chosen by ``[outputs] plot = ...`` in its file.
+
+curve       metric means (error bars: sd over replicates) vs an axis, one panel per metric
+binned      per-contact errors binned by normalised true force (needs contact arrays)
+pdf         PDFs of per-contact quantities, optionally with a zero-mean Gaussian fit
+regression  f_e = a A and theta_e = b - c / (A + d) fitted over all points (spec section 9)
+Each returns a dict of extra numbers (fit coefficients, Gaussian widths) for the report.
+"""
+
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+from typing import Any
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+import pandas as pd  # noqa: E402
+from scipy.optimize import curve_fit  # noqa: E402
+
+log = logging.getLogger(__name__)
+
+LABELS = {
+    "f_e": r"$f_e$", "theta_e_deg": r"$\theta_e$ (deg)", "pressure_pa": "applied stress P (Pa)",
+    "f_n_e": r"$f_{n,e}$", "A": r"$A = E\,10^{-4} / |\langle \mathrm{tr}\,\sigma \rangle|$",
+    "f_e_strong": r"$f_e$ ($|f_{GT}| > \langle|f_{GT}|\rangle$)",
+    "f_e_strong2": r"$f_e$ ($|f_{GT}| > 2\langle|f_{GT}|\rangle$)",
+    "f_se_norm": r"$f_{se}/\langle|f_{GT}|\rangle$", "fn_se_norm": r"$f_{n,se}/\langle|f_{GT}|\rangle$",
+    "f_e_norm": r"$f_{e,n}$", "theta_deg": r"$\theta_e^a$ (deg)", "f_gt_norm": r"$|f_{GT}|/\langle|f_{GT}|\rangle$",
+}
+
+
+def label(name: str) -> str:
+    return LABELS.get(name, name)
+
+
+def plot_scenario(scenario, tidy: pd.DataFrame, agg: pd.DataFrame, records, out_dir: Path) -> dict[str, Any]:
+    """Draw the scenario's figure into out_dir/figure.{png,pdf}; return extra numbers."""
+    kind = scenario.outputs.get("plot")
+    if not kind:
+        return {}
+    fn = {"curve": _curve, "binned": _binned, "pdf": _pdf, "regression": _regression}.get(kind)
+    if fn is None:
+        raise ValueError(f"{scenario.path}: unknown plot {kind!r} (curve, binned, pdf, regression)")
+    fig, extras = fn(scenario.outputs, tidy, agg, records)
+    fig.suptitle(scenario.title, fontsize=10)
+    fig.tight_layout()
+    for ext in ("png", "pdf"):
+        fig.savefig(out_dir / f"figure.{ext}", dpi=130)
+    plt.close(fig)
+    return extras
+
+
+def _hue_groups(frame: pd.DataFrame, hue) -> list[tuple[str, pd.DataFrame]]:
+    if not hue:
+        return [("", frame)]
+    hue = [hue] if isinstance(hue, str) else list(hue)
+    return [(", ".join(_txt(v) for v in np.atleast_1d(k)), g) for k, g in frame.groupby(hue, sort=False)]
+
+
+def _txt(v) -> str:
+    return f"{v:g}" if isinstance(v, float) else str(v)
+
+
+def _panels(n: int, ncols: int | None = None):
+    ncols = ncols or min(n, 3)
+    nrows = int(np.ceil(n / ncols))
+    fig, axes = plt.subplots(nrows, ncols, figsize=(4.2 * ncols, 3.4 * nrows), squeeze=False)
+    for ax in axes.ravel()[n:]:
+        ax.set_visible(False)
+    return fig, axes.ravel()[:n]
+
+
+def _curve(opts, tidy, agg, records):
+    x, ys = opts["x"], list(opts["y"])
+    xscale = float(opts.get("x_scale", 1.0))
+    fig, axes = _panels(len(ys), opts.get("ncols"))
+    for ax, y in zip(axes, ys):
+        for name, g in _hue_groups(agg, opts.get("hue")):
+            g = g.sort_values(x)
+            ax.errorbar(g[x].to_numpy(float) * xscale, g[f"{y}_mean"], yerr=g[f"{y}_sd"].fillna(0), marker="o",
+                        ms=3, capsize=2, label=name or None)
+        ax.set_xlabel(opts.get("x_label", label(x)))
+        ax.set_ylabel(label(y))
+        if opts.get("logx"):
+            ax.set_xscale("log")
+        if opts.get("logy"):
+            ax.set_yscale("log")
+        ax.grid(alpha=0.3)
+    if opts.get("hue"):
+        axes[0].legend(fontsize=7)
+    return fig, {}
+
+
+def _arrays_by_hue(opts, records):
+    """Concatenate per-contact arrays over replicates (and cells) for each hue value."""
+    from ..scenarios.outputs import contact_arrays, dataset_meta
+
+    hue = opts.get("hue")
+    hue = [hue] if isinstance(hue, str) else list(hue or [])
+    groups: dict[str, list[dict[str, np.ndarray]]] = {}
+    for rec, arrays in contact_arrays(records):
+        info = {**dataset_meta(rec.point.dataset), **rec.point.labels}
+        key = ", ".join(_txt(info[h]) for h in hue)
+        groups.setdefault(key, []).append(arrays)
+    return {k: {name: np.concatenate([a[name] for a in v]) for name in v[0]} for k, v in groups.items()}
+
+
+def _binned(opts, tidy, agg, records):
+    ys = list(opts.get("y", ["f_e_norm", "theta_deg"]))
+    edges = np.asarray(opts.get("bins", [0, 0.25, 0.5, 0.75, 1, 1.5, 2, 3, 5]), float)
+    centres = 0.5 * (edges[1:] + edges[:-1])
+    fig, axes = _panels(len(ys))
+    extras = {}
+    for name, arr in _arrays_by_hue(opts, records).items():
+        idx = np.digitize(arr["f_gt_norm"], edges) - 1
+        valid = (idx >= 0) & (idx < len(centres))
+        for ax, y in zip(axes, ys):
+            v = arr[y].astype(float)
+            count = np.bincount(idx[valid], minlength=len(centres))
+            mean = np.bincount(idx[valid], weights=v[valid], minlength=len(centres)) / np.maximum(count, 1)
+            mean[count < 5] = np.nan
+            ax.plot(centres, mean, marker="o", ms=3, label=name or None)
+            extras.setdefault(y, {})[name] = dict(zip([f"{c:g}" for c in centres], np.round(mean, 5).tolist()))
+    for ax, y in zip(axes, ys):
+        ax.set_xlabel(label("f_gt_norm"))
+        ax.set_ylabel(f"mean {label(y)} in bin")
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=7)
+    return fig, {"binned_means": extras, "bin_edges": edges.tolist()}
+
+
+def _pdf(opts, tidy, agg, records):
+    ys = list(opts["y"])
+    fig, axes = _panels(len(ys))
+    extras: dict[str, dict[str, float]] = {}
+    ranges = opts.get("ranges", {})
+    for name, arr in _arrays_by_hue(opts, records).items():
+        for ax, y in zip(axes, ys):
+            v = arr[y].astype(float)
+            v = v[np.isfinite(v)]
+            lo, hi = ranges.get(y, [np.quantile(v, 0.001), np.quantile(v, 0.999)])
+            h, e = np.histogram(v, bins=int(opts.get("n_bins", 60)), range=(lo, hi), density=True)
+            c = 0.5 * (e[1:] + e[:-1])
+            line, = ax.plot(c, h, drawstyle="steps-mid", label=name or None)
+            if opts.get("gaussian") and y in opts.get("gaussian_of", ys):
+                sd = float(np.sqrt(np.mean(v**2)))  # zero-mean Gaussian: ML width
+                ax.plot(c, np.exp(-c**2 / (2 * sd**2)) / (sd * np.sqrt(2 * np.pi)), ls="--", lw=0.8,
+                        color=line.get_color())
+                extras.setdefault(f"{y}_gaussian_sd", {})[name] = sd
+            extras.setdefault(f"{y}_mean", {})[name] = float(np.mean(v))
+            extras.setdefault(f"{y}_sd", {})[name] = float(np.std(v))
+    for ax, y in zip(axes, ys):
+        ax.set_xlabel(label(y))
+        ax.set_ylabel("PDF")
+        if opts.get("logy"):
+            ax.set_yscale("log")
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=7)
+    return fig, extras
+
+
+def _theta_model(a, b, c, d):
+    return b - c / (a + d)
+
+
+def fit_regression(tidy: pd.DataFrame) -> dict[str, Any]:
+    """Fit f_e = a A and theta_e = b - c / (A + d) over every successful point; 1-sigma from the covariance."""
+    ok = tidy[tidy["ok"]]
+    A, fe, th = (ok[c].to_numpy(float) for c in ("A", "f_e", "theta_e_deg"))
+    out: dict[str, Any] = {"n_points": int(len(ok))}
+    (a,), cov = curve_fit(lambda x, a: a * x, A, fe, p0=[np.median(fe / A)])
+    out["f_e = a A"] = {"a": float(a), "a_sd": float(np.sqrt(cov[0, 0])),
+                        "r2": _r2(fe, a * A)}
+    p0 = [float(th.max()) * 1.1, float(th.max()), 1.0]
+    try:
+        p, cov = curve_fit(_theta_model, A, th, p0=p0, bounds=([0, 0, 0], [180, np.inf, np.inf]), maxfev=20000)
+        sd = np.sqrt(np.diag(cov))
+        out["theta_e = b - c / (A + d)"] = {**{k: float(v) for k, v in zip("bcd", p)},
+                                            **{f"{k}_sd": float(v) for k, v in zip("bcd", sd)},
+                                            "r2": _r2(th, _theta_model(A, *p))}
+    except RuntimeError as err:
+        out["theta_e = b - c / (A + d)"] = {"error": str(err)}
+    return out
+
+
+def _r2(y, yhat) -> float:
+    return float(1 - np.sum((y - yhat) ** 2) / np.sum((y - np.mean(y)) ** 2))
+
+
+def _regression(opts, tidy, agg, records):
+    fit = fit_regression(tidy)
+    ok = tidy[tidy["ok"]]
+    fig, (ax1, ax2) = _panels(2)
+    grid = np.geomspace(ok["A"].min(), ok["A"].max(), 200)
+    for name, g in _hue_groups(ok, opts.get("hue")):
+        ax1.scatter(g["A"], g["f_e"], s=8, label=name or None)
+        ax2.scatter(g["A"], g["theta_e_deg"], s=8, label=name or None)
+    lin = fit["f_e = a A"]
+    ax1.plot(grid, lin["a"] * grid, "k-", lw=1, label=f"a = {lin['a']:.3g} ± {lin['a_sd']:.2g}")
+    th = fit["theta_e = b - c / (A + d)"]
+    if "b" in th:
+        ax2.plot(grid, _theta_model(grid, th["b"], th["c"], th["d"]), "k-", lw=1,
+                 label=f"b={th['b']:.3g}, c={th['c']:.3g}, d={th['d']:.3g}")
+    for ax, y in ((ax1, "f_e"), (ax2, "theta_e_deg")):
+        ax.set_xscale("log")
+        ax.set_xlabel(label("A"))
+        ax.set_ylabel(label(y))
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=6)
+    ax1.set_yscale("log")
+    return fig, {"regression": fit}

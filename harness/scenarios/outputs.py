@@ -1,0 +1,257 @@
+"""Per-scenario result files: tidy CSV, aggregated CSV + Markdown, figures, checks, provenance.
+
+results/<scenario>/
+  tidy.csv          one row per point and replicate: every parameter, every metric
+  aggregate.csv     mean, sd (ddof=1) and count over replicates for each sweep cell
+  aggregate.md      the same as a Markdown table (mean ± sd)
+  table.md          the paper-style pivot, when the scenario asks for one
+  figure.png/.pdf   the scenario's plot, when it asks for one
+  checks.json       the trends the spec says the paper found, tested on these numbers
+  provenance.json   resolved config, seeds, versions, git commit, timings
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+from functools import lru_cache
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+from scipy import stats
+
+from ..provenance import provenance
+from .cache import decode_array
+from .runner import PointRecord, RunSummary
+from .spec import Scenario
+
+log = logging.getLogger(__name__)
+
+DATASET_COLUMNS = ("dataset", "geometry", "pressure_pa", "youngs_modulus_pa", "n_particles", "size_ratio")
+NON_METRICS = {"replicate", "seed", "elapsed_s", "cached", "ok"}
+
+
+@lru_cache(maxsize=256)
+def dataset_meta(path: str) -> dict[str, Any]:
+    """Name, geometry, pressure, E, N and size ratio of a dataset folder (from its sidecar)."""
+    meta = json.loads((Path(path) / "dataset.json").read_text())
+    dem = meta.get("provenance", {}).get("dem_config", {})
+    return {"dataset": meta.get("name") or Path(path).name,
+            "geometry": meta.get("loading", {}).get("geometry"),
+            "pressure_pa": meta.get("loading", {}).get("pressure_pa"),
+            "youngs_modulus_pa": meta.get("materials", {}).get("youngs_modulus_pa"),
+            "n_particles": dem.get("n_particles"), "size_ratio": dem.get("size_ratio")}
+
+
+def chain_text(chain) -> str:
+    return " -> ".join(f"{n}({', '.join(f'{k}={v}' for k, v in p.items())})" for n, p in chain) or "exact"
+
+
+def tidy_frame(scenario: Scenario, records: list[PointRecord]) -> pd.DataFrame:
+    """One row per point: labels, replicate, dataset, settings, chain, status, metrics."""
+    rows = []
+    for rec in records:
+        p, out = rec.point, rec.outcome
+        row: dict[str, Any] = {**p.labels, "replicate": p.replicate}
+        row.update(dataset_meta(p.dataset))
+        row.update({f"inference_{k}": v for k, v in rec.material["inference"].items()})
+        row.update({"chain": chain_text(p.chain), "seed": p.seed, "ok": rec.ok,
+                    "status": out.get("status", "error"), "error": out.get("error", ""),
+                    "cached": rec.cached, "elapsed_s": out.get("elapsed_s", np.nan)})
+        row.update(out.get("metrics", {}))
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def metric_columns(tidy: pd.DataFrame, scenario: Scenario) -> list[str]:
+    """Numeric metric columns (everything numeric that is not a parameter)."""
+    params = set(scenario.axes) | set(DATASET_COLUMNS) | NON_METRICS
+    return [c for c in tidy.columns if c not in params and not c.startswith("inference_")
+            and pd.api.types.is_numeric_dtype(tidy[c]) and not pd.api.types.is_bool_dtype(tidy[c])]
+
+
+def group_columns(tidy: pd.DataFrame, scenario: Scenario) -> list[str]:
+    return [c for c in [*scenario.axes, "dataset"] if c in tidy.columns]
+
+
+def aggregate_frame(tidy: pd.DataFrame, scenario: Scenario) -> pd.DataFrame:
+    """Mean, sd and count of every metric over replicates, per sweep cell (failed points excluded)."""
+    groups = group_columns(tidy, scenario)
+    metrics = metric_columns(tidy, scenario)
+    ok = tidy[tidy["ok"]]
+    if ok.empty:
+        return pd.DataFrame(columns=groups)
+    g = ok.groupby(groups, sort=False, dropna=False)
+    agg = g[metrics].agg(["mean", "std"])
+    agg.columns = [f"{m}_{'sd' if s == 'std' else s}" for m, s in agg.columns]
+    agg.insert(0, "n_replicates", g.size())
+    agg = agg.reset_index()
+    extra = [c for c in DATASET_COLUMNS[1:] if c in ok.columns]
+    first = g[extra].first().reset_index(drop=True)
+    return pd.concat([agg[groups], first, agg.drop(columns=groups)], axis=1)
+
+
+def fmt(mean: float, sd: float | None = None) -> str:
+    """'mean ± sd' with three significant figures."""
+    if mean is None or (isinstance(mean, float) and np.isnan(mean)):
+        return "—"
+    text = f"{mean:.3g}"
+    if sd is not None and np.isfinite(sd) and sd > 0:
+        text += f" ± {sd:.2g}"
+    return text
+
+
+def markdown_table(header: list[str], rows: list[list[str]]) -> str:
+    lines = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
+    lines += ["| " + " | ".join(str(c) for c in r) + " |" for r in rows]
+    return "\n".join(lines) + "\n"
+
+
+def shown_metrics(scenario: Scenario, agg: pd.DataFrame) -> list[str]:
+    wanted = scenario.outputs.get("metrics") or ["f_e", "theta_e_deg"]
+    return [m for m in wanted if f"{m}_mean" in agg.columns]
+
+
+def aggregate_markdown(agg: pd.DataFrame, scenario: Scenario) -> str:
+    groups = [c for c in [*scenario.axes, "dataset"] if c in agg.columns]
+    metrics = shown_metrics(scenario, agg)
+    rows = [[_cell(r[g]) for g in groups] + [fmt(r[f"{m}_mean"], r[f"{m}_sd"]) for m in metrics]
+            + [int(r["n_replicates"])] for _, r in agg.iterrows()]
+    return markdown_table(groups + metrics + ["n"], rows)
+
+
+def pivot_markdown(agg: pd.DataFrame, scenario: Scenario) -> str | None:
+    """The paper-style table: ``outputs.table = {rows = [...], columns = [...], metrics = [...]}``."""
+    spec = scenario.outputs.get("table")
+    if not spec or agg.empty:
+        return None
+    rows_by, cols_by = list(spec.get("rows", [])), list(spec.get("columns", []))
+    metrics = [m for m in spec.get("metrics", shown_metrics(scenario, agg)) if f"{m}_mean" in agg.columns]
+    col_keys = list(dict.fromkeys(tuple(r[c] for c in cols_by) for _, r in agg.iterrows())) if cols_by else [()]
+    row_keys = list(dict.fromkeys(tuple(r[c] for c in rows_by) for _, r in agg.iterrows()))
+    header = rows_by + ["metric"] + [" / ".join(_cell(v) for v in ck) or "value" for ck in col_keys]
+    out = []
+    for rk in row_keys:
+        sel = np.logical_and.reduce([agg[c] == v for c, v in zip(rows_by, rk)]) if rows_by else np.ones(len(agg), bool)
+        sub = agg[sel]
+        for m in metrics:
+            cells = []
+            for ck in col_keys:
+                csel = np.logical_and.reduce([sub[c] == v for c, v in zip(cols_by, ck)]) if cols_by else np.ones(len(sub), bool)
+                cell = sub[csel]
+                cells.append(fmt(cell[f"{m}_mean"].iloc[0], cell[f"{m}_sd"].iloc[0]) if len(cell) else "—")
+            out.append([_cell(v) for v in rk] + [m] + cells)
+    return markdown_table(header, out)
+
+
+def _cell(v: Any) -> str:
+    return f"{v:g}" if isinstance(v, float) else str(v)
+
+
+def contact_arrays(records: list[PointRecord]) -> list[tuple[PointRecord, dict[str, np.ndarray]]]:
+    """Decoded per-contact arrays of the successful points that stored them."""
+    return [(r, {k: decode_array(v) for k, v in r.outcome["arrays"].items()})
+            for r in records if r.ok and r.outcome.get("arrays")]
+
+
+# ---- checks against what the spec says the paper found ---------------------------------
+
+def _select(agg: pd.DataFrame, where: dict[str, Any]) -> pd.DataFrame:
+    for k, v in (where or {}).items():
+        agg = agg[agg[k].isin(v if isinstance(v, list) else [v])]
+    return agg
+
+
+def evaluate_checks(agg: pd.DataFrame, scenario: Scenario) -> list[dict[str, Any]]:
+    """Test each ``[[expect]]`` entry: trend increasing/decreasing/flat, or below/above a value.
+
+    increasing/decreasing: Spearman rank correlation of the cell means with ``vs`` >= 0.8
+    in magnitude with the right sign; flat: every mean within ``rtol`` (default 0.25) of the
+    reference cell ``ref`` (default the first); below/above: every mean beyond ``value``.
+    """
+    results = []
+    for exp in scenario.expect:
+        metric, trend = exp["metric"], exp["trend"]
+        sub = _select(agg, exp.get("where", {}))
+        col = f"{metric}_mean"
+        res = {**exp, "holds": None, "detail": ""}
+        if col not in sub.columns or sub.empty:
+            res["detail"] = "no data"
+            results.append(res)
+            continue
+        for_each = exp.get("for_each")
+        subsets = [(k, s) for k, s in sub.groupby(for_each, sort=False)] if for_each else [("all", sub)]
+        holds, details = True, []
+        for label, s in subsets:
+            ok, detail = _check_one(s, col, exp)
+            holds &= ok
+            details.append(f"{label}: {detail}" if for_each else detail)
+        res.update(holds=bool(holds), detail="; ".join(details))
+        results.append(res)
+    return results
+
+
+def _check_one(s: pd.DataFrame, col: str, exp: dict[str, Any]) -> tuple[bool, str]:
+    trend = exp["trend"]
+    if trend in ("increasing", "decreasing"):
+        m = s.groupby(exp["vs"], sort=True)[col].mean()
+        if len(m) < 2:
+            return False, "fewer than two values"
+        rho = stats.spearmanr(m.index.to_numpy(float), m.to_numpy()).statistic
+        sign = 1 if trend == "increasing" else -1
+        return bool(sign * rho >= 0.8), f"Spearman rho = {rho:.2f} ({m.iloc[0]:.3g} -> {m.iloc[-1]:.3g})"
+    if trend == "flat":
+        axis, rtol = exp["vs"], float(exp.get("rtol", 0.25))
+        ref = s[s[axis] == exp["ref"]] if "ref" in exp else s.iloc[:1]
+        r = float(ref[col].mean())
+        dev = float(np.max(np.abs(s[col] - r)) / abs(r)) if r else float("inf")
+        return bool(dev <= rtol), f"max relative change {dev:.2f} vs {exp.get('ref', 'first')} (tolerance {rtol})"
+    if trend in ("below", "above"):
+        v = float(exp["value"])
+        worst = float(s[col].max() if trend == "below" else s[col].min())
+        ok = worst < v if trend == "below" else worst > v
+        return bool(ok), f"{'max' if trend == 'below' else 'min'} = {worst:.3g} ({trend} {v:g} expected)"
+    raise ValueError(f"unknown trend {trend!r}")
+
+
+# ---- writing ----------------------------------------------------------------------------
+
+def write_outputs(scenario: Scenario, records: list[PointRecord], summary: RunSummary | None,
+                  out_dir: Path, run_info: dict[str, Any] | None = None) -> dict[str, Any]:
+    """Write every result file of one scenario; return the provenance dict written."""
+    from ..figures.scenario_plots import plot_scenario
+
+    out_dir.mkdir(parents=True, exist_ok=True)
+    tidy = tidy_frame(scenario, records)
+    tidy.to_csv(out_dir / "tidy.csv", index=False)
+    agg = aggregate_frame(tidy, scenario)
+    agg.to_csv(out_dir / "aggregate.csv", index=False)
+    (out_dir / "aggregate.md").write_text(aggregate_markdown(agg, scenario) if not agg.empty else "no successful points\n")
+    pivot = pivot_markdown(agg, scenario)
+    if pivot:
+        (out_dir / "table.md").write_text(pivot)
+    extras = plot_scenario(scenario, tidy, agg, records, out_dir) if not agg.empty else {}
+    checks = evaluate_checks(agg, scenario) if not agg.empty else []
+    (out_dir / "checks.json").write_text(json.dumps(checks, indent=2, default=str) + "\n")
+    failed = [r for r in records if not r.ok]
+    prov = {
+        "scenario": scenario.name, "title": scenario.title, "paper_ref": scenario.paper_ref,
+        "scenario_file": str(scenario.path.name), "config": scenario.raw,
+        "n_points": len(records), "n_failed": len(failed),
+        "failures": [{"point": r.point.describe(), "error": r.outcome.get("error")} for r in failed],
+        "seeds": {"seed": scenario.seed, "replicates": scenario.replicates,
+                  "rng": "numpy default_rng([seed, replicate, step index]) per perturbation step"},
+        "datasets": sorted({dataset_meta(r.point.dataset)["dataset"] for r in records}),
+        "dataset_sha256": sorted({r.material["dataset_sha256"] for r in records}),
+        "source_sha256": sorted({r.material["source_sha256"] for r in records}),
+        "solvers": sorted({f"{r.material['solver']['name']} {r.material['solver']['version']}" for r in records}),
+        "compute_s_total": float(np.nansum([o.get("elapsed_s", np.nan) for o in {r.key: r.outcome for r in records}.values()])),
+        "n_from_cache": sum(r.cached for r in records),
+        "extras": extras,
+        **(run_info or {}),
+        **provenance(),
+    }
+    (out_dir / "provenance.json").write_text(json.dumps(prov, indent=2, default=str) + "\n")
+    return prov

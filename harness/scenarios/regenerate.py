@@ -1,0 +1,96 @@
+"""Regenerate the result folders of a list of scenarios (all their points in one pooled run)."""
+
+from __future__ import annotations
+
+import datetime
+import importlib
+import json
+import logging
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from .cache import PointCache
+from .outputs import write_outputs
+from .runner import PointRecord, RunSummary, run_points
+from .spec import Scenario, expand
+
+log = logging.getLogger(__name__)
+
+REPO = Path(__file__).resolve().parents[2]
+DEFAULT_RESULTS = REPO / "results"
+DEFAULT_SCENARIOS = REPO / "scenarios"
+
+
+@dataclass
+class Regeneration:
+    summary: RunSummary | None
+    written: list[str] = field(default_factory=list)
+    skipped: dict[str, str] = field(default_factory=dict)
+    wall_s: float = 0.0
+
+
+def run_dem_scenario(scenario: Scenario, out_dir: Path) -> str | None:
+    """Call the lead's DEM-statistics entry point; return a reason when it is not available."""
+    try:
+        module = importlib.import_module("harness.analysis.dem_statistics")
+    except ModuleNotFoundError as err:
+        return f"harness.analysis.dem_statistics is not available yet ({err})"
+    run = getattr(module, "run", None)
+    if run is None:
+        return "harness.analysis.dem_statistics has no run(name, out_dir) yet"
+    out_dir.mkdir(parents=True, exist_ok=True)
+    run(scenario.raw.get("dem_name", scenario.name), out_dir)
+    return None
+
+
+def run_scenarios(scenarios: list[Scenario], results_dir: Path, cache: PointCache, *, executor: str = "process",
+                  jobs: int = 1, scheduler: str | None = None, on_plan: Callable[[int, int], None] | None = None,
+                  on_done: Callable[[PointRecord], None] | None = None) -> Regeneration:
+    """Run every inference point of ``scenarios`` together, then write each scenario's outputs."""
+    t0 = time.perf_counter()
+    started = datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
+    out = Regeneration(summary=None)
+    inference = [s for s in scenarios if s.kind == "inference"]
+    points_of = {s.name: expand(s) for s in inference}
+    all_points = [p for s in inference for p in points_of[s.name]]
+    if all_points:
+        out.summary = run_points(all_points, cache, executor=executor, jobs=jobs, scheduler=scheduler,
+                                 on_plan=on_plan, on_done=on_done)
+    by_name: dict[str, list[PointRecord]] = {}
+    for rec in (out.summary.records if out.summary else []):
+        by_name.setdefault(rec.point.scenario, []).append(rec)
+    run_info = {"run": {"started_utc": started, "executor": executor, "jobs": jobs,
+                        "run_wall_s": None if out.summary is None else out.summary.wall_s,
+                        "points_in_run": len(all_points),
+                        "points_computed": out.summary.n_computed if out.summary else 0,
+                        "scenarios_in_run": [s.name for s in scenarios]}}
+    for s in scenarios:
+        folder = results_dir / s.name
+        if s.kind == "dem":
+            t = time.perf_counter()
+            reason = run_dem_scenario(s, folder)
+            if reason:
+                out.skipped[s.name] = reason
+                log.warning("skipping %s: %s", s.name, reason)
+            else:
+                (folder / "provenance.json").parent.mkdir(parents=True, exist_ok=True)
+                _write_dem_provenance(s, folder, time.perf_counter() - t)
+                out.written.append(s.name)
+            continue
+        write_outputs(s, by_name.get(s.name, []), out.summary, folder, run_info)
+        out.written.append(s.name)
+    out.wall_s = time.perf_counter() - t0
+    return out
+
+
+def _write_dem_provenance(s: Scenario, folder: Path, wall_s: float) -> None:
+    from ..provenance import provenance
+
+    path = folder / "provenance.json"
+    existing = json.loads(path.read_text()) if path.is_file() else {}
+    existing.update({"scenario": s.name, "title": s.title, "paper_ref": s.paper_ref, "config": s.raw,
+                     "wall_s": wall_s, **{k: v for k, v in provenance().items() if k not in existing}})
+    path.write_text(json.dumps(existing, indent=2, default=str) + "\n")

@@ -1,0 +1,159 @@
+"""results/README.md: every table and figure in the paper's order, with the settings that made it,
+what each metric means and over what it is averaged, checks against the paper, and timings."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+from .spec import Scenario, find_scenarios
+
+#: metric -> meaning and averaging set (spec section 7)
+METRICS: dict[str, str] = {
+    "f_e": "mean over contacts of | |f_a| - |f_GT,a| |, divided by <|f_GT|> (difference of magnitudes)",
+    "theta_e_deg": "mean over contacts of the angle between f_a and f_GT,a, degrees",
+    "f_n_e": "mean over contacts of |f_n,a - f_n,GT,a|, divided by <|f_GT|>",
+    "f_e_strong": "f_e over the contacts with |f_GT| > <|f_GT|>",
+    "theta_e_strong_deg": "theta_e over the contacts with |f_GT| > <|f_GT|>",
+    "f_e_strong2": "f_e over the strong network, |f_GT| > 2 <|f_GT|>",
+    "theta_e_strong2_deg": "theta_e over the strong network, |f_GT| > 2 <|f_GT|>",
+    "sigma_e_<ij>": "stress error of Voigt component ij: sum_p |sigma_GT,ij - sigma_ij| / sum_p |sigma_GT,ij| "
+                    "over all particles, inferred stress K_st f / V",
+    "sigma_e_w_<ij>": "the same over the particles whose stresses were withheld",
+    "n_virtual": "number of virtual (over-detected) contacts added",
+    "virtual_force": "mean |f| inferred on the virtual contacts, divided by <|f_GT|> (true value 0)",
+    "A": "E x 1e-4 / |<tr sigma_p>| over the particles with a (perturbed) stress",
+    "solve_time_s": "solver wall time of the point",
+}
+AVERAGING = ("Per-contact errors average over the true contacts that took part in the inference "
+             "(deleted contacts excluded, virtual contacts excluded and reported separately), normalised by "
+             "<|f_GT|> over the same contacts. Cells show mean ± sd (ddof = 1) over replicates; replicates "
+             "differ only in the random draws of the perturbation chain.")
+
+
+def _meaning(metric: str) -> str:
+    if metric.startswith("sigma_e_w_"):
+        return METRICS["sigma_e_w_<ij>"].replace("ij", metric[-2:])
+    if metric.startswith("sigma_e_"):
+        return METRICS["sigma_e_<ij>"].replace("ij", metric[-2:])
+    return METRICS.get(metric, "")
+
+
+def _settings(s: Scenario) -> list[str]:
+    lines = [f"- dataset: `{s.dataset}`" if s.dataset else ""]
+    if s.sweep:
+        lines.append("- sweep (crossed): " + "; ".join(f"`{k}` = {v}" for k, v in s.sweep.items()))
+    for axis, cases in s.cases.items():
+        lines.append(f"- cases `{axis}`: " + "; ".join(
+            f"**{c['label']}**" + (f" ({', '.join(f'{k}={v}' for k, v in c.items() if k != 'label')})"
+                                   if len(c) > 1 else "") for c in cases))
+    chain = " → ".join(f"{st['step']}({', '.join(f'{k}={v}' for k, v in st.items() if k != 'step')})"
+                       for st in s.chain) or "none"
+    lines.append(f"- perturbation chain: {chain}")
+    inf = ", ".join(f"{k}={v}" for k, v in s.inference.items()) or "defaults"
+    lines.append(f"- inference: {inf} (defaults: method 3, j = 2, lambda = 1, sum of unsquared norms, "
+                 "exact second-order cone, Clarabel)")
+    lines.append(f"- replicates: {s.replicates}, seed: {s.seed}")
+    return [x for x in lines if x]
+
+
+def _load(folder: Path, name: str) -> Any:
+    path = folder / name
+    if not path.is_file():
+        return None
+    return json.loads(path.read_text()) if name.endswith(".json") else path.read_text()
+
+
+def scenario_section(s: Scenario, folder: Path) -> str:
+    ref = f"{s.paper_ref}: " if s.paper_ref else ""
+    out = [f"## {ref}{s.title}", "", f"Scenario file `scenarios/{s.path.name}`, results in `{s.name}/`.", ""]
+    if s.description:
+        out += [s.description, ""]
+    out += _settings(s) + [""]
+    prov = _load(folder, "provenance.json")
+    if prov is None:
+        return "\n".join(out + ["*Not regenerated yet* (`harness run " + s.name + "`).", ""])
+    if s.kind == "dem":
+        md = sorted(folder.glob("*.md"))
+        for m in md:
+            out += [m.read_text(), ""]
+        for png in sorted(folder.glob("*.png")):
+            out += [f"![{png.stem}]({s.name}/{png.name})", ""]
+        return "\n".join(out)
+    table = _load(folder, "table.md") or _load(folder, "aggregate.md")
+    if table:
+        out += [table, ""]
+    shown = s.outputs.get("metrics") or ["f_e", "theta_e_deg"]
+    if s.outputs.get("table", {}).get("metrics"):
+        shown = s.outputs["table"]["metrics"]
+    out += ["Metrics: " + "; ".join(f"`{m}`: {_meaning(m)}" for m in shown if _meaning(m)) + ".",
+            AVERAGING, f"Full numbers: `{s.name}/aggregate.csv` (all metrics), `{s.name}/tidy.csv` (every point).", ""]
+    if (folder / "figure.png").is_file():
+        out += [f"![{s.paper_ref or s.name}]({s.name}/figure.png)", ""]
+    extras = prov.get("extras", {})
+    if "regression" in extras:
+        reg = extras["regression"]
+        lin, th = reg["f_e = a A"], reg["theta_e = b - c / (A + d)"]
+        out += [f"Fit over {reg['n_points']} points (1-sigma from the curve_fit covariance):", "",
+                f"- f_e = a A: a = {lin['a']:.4g} ± {lin['a_sd']:.2g} (R² = {lin['r2']:.3f})"]
+        if "b" in th:
+            out.append(f"- theta_e = b - c/(A + d): b = {th['b']:.4g} ± {th['b_sd']:.2g}, "
+                       f"c = {th['c']:.4g} ± {th['c_sd']:.2g}, d = {th['d']:.4g} ± {th['d_sd']:.2g} "
+                       f"(R² = {th['r2']:.3f})")
+        out.append("")
+    gauss = {k: v for k, v in extras.items() if k.endswith("_gaussian_sd")}
+    for k, v in gauss.items():
+        out.append(f"- zero-mean Gaussian fit of `{k[:-12]}`: sd = " + ", ".join(f"{g}: {x:.3g}" for g, x in v.items()))
+    if gauss:
+        out.append("")
+    checks = _load(folder, "checks.json") or []
+    for c in checks:
+        verdict = ("agrees" if c["holds"] else "**CONTRADICTS**") if c["holds"] is not None else "not tested"
+        out.append(f"- Paper (per spec): {c.get('paper', c['metric'] + ' ' + c['trend'])} — regenerated: "
+                   f"{verdict} ({c['detail']}).")
+    if checks:
+        out.append("")
+    run = prov.get("run", {})
+    out.append(f"Points: {prov['n_points']} ({prov['n_from_cache']} from cache, {prov['n_failed']} failed); "
+               f"compute time {prov['compute_s_total']:.1f} s; git {prov.get('git_commit', '?')[:12]}; "
+               f"solvers {', '.join(prov.get('solvers', []))}; executor {run.get('executor')} × {run.get('jobs')}.")
+    for f in prov.get("failures", [])[:10]:
+        out.append(f"- FAILED {f['point']}: {f['error']}")
+    out.append("")
+    return "\n".join(out)
+
+
+def write_report(results_dir: Path, scenarios_dir: Path, out: Path) -> Path:
+    """Write the report; returns its path."""
+    scenarios = find_scenarios(scenarios_dir)
+    head = ["# Regenerated results", "",
+            "Generated by `harness report` from the folders below; regenerate everything with "
+            "`harness run --all` (points are cached in `.cache/points/`). Paper: K. Lee and R. C. Hurley, "
+            "Phys. Rev. E 105, 064902 (2022). Where a regenerated trend disagrees with what the spec says "
+            "the paper found, the section says **CONTRADICTS**.", ""]
+    run_all = _load(results_dir, "run_all.json")
+    if run_all:
+        head += [f"Last `harness run --all`: {run_all['wall_s']:.0f} s wall time on {run_all.get('cpus')} CPU(s), "
+                 f"executor {run_all['executor']} × {run_all['jobs']} ({run_all['points_computed']} points computed, "
+                 f"{run_all['points_from_cache']} from cache, {run_all['failed']} failed), git "
+                 f"{run_all.get('git_commit', '?')[:12]}.", ""]
+        if run_all.get("skipped"):
+            head += [f"Skipped: " + "; ".join(f"{k} ({v})" for k, v in run_all["skipped"].items()), ""]
+    cold = 0.0
+    for s in scenarios:
+        p = _load(results_dir / s.name, "provenance.json")
+        if p and "compute_s_total" in p:
+            cold += p["compute_s_total"]
+    head += [f"Summed point compute time over all scenarios (cold cache, one core, shared points counted in "
+             f"each scenario): {cold:.0f} s.", "", "## Contents", ""]
+    head += [f"- [{s.paper_ref or s.name}: {s.title}](#{_anchor(s)})" for s in scenarios] + [""]
+    body = [scenario_section(s, results_dir / s.name) for s in scenarios]
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text("\n".join(head + body))
+    return out
+
+
+def _anchor(s: Scenario) -> str:
+    text = f"{s.paper_ref}: {s.title}" if s.paper_ref else s.title
+    return "".join(c for c in text.lower().replace(" ", "-") if c.isalnum() or c in "-_")
