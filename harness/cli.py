@@ -21,7 +21,7 @@ COMMAND_MODULES = (
     "harness.inference.cli",
     "harness.scenarios.cli",
     "harness.measured.cli",
-    "harness.figures.cli",
+    "harness.regenerate",
 )
 
 

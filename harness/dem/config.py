@@ -46,10 +46,11 @@ class DemConfig:
     servo_kp: float = 1.0
     #: viscous damping time constant while relaxing, in time steps
     damping_steps: float = 300.0
-    #: relaxation is checked every chunk_steps; a stage gives up after max_stage_steps
-    chunk_steps: int = 5000
+    #: relaxation is checked every chunk_steps (each run's set-up kicks the servo walls,
+    #: so a chunk must span many damping times); a stage gives up after max_stage_steps
+    chunk_steps: int = 20000
     max_stage_steps: int = 1_500_000
-    #: damped steps with the servo walls held still, after the rest criterion is met
+    #: damped steps after the rest criterion is met; the dump is at the last of them
     settle_steps: int = 20000
     #: rest when KE < ke_tol x (P V_box) (P/E) and every servo force is within force_tol
     ke_tol: float = 1e-17

@@ -127,8 +127,6 @@ def render(cfg: DemConfig, run_dir: Path) -> Path:
             wall_columns=" ".join(f"c_wgl[{i}]" for i in range(1, WALL_COLUMNS + 1)),
             wall_format=" ".join([FLOAT] * 6 + ["%.0f"] * 3 + [FLOAT] * 3),
             walls_print=walls_print, settle_steps=cfg.settle_steps,
-            servo_stop="\n".join(f"fix_modify {w} servo/integrate stop" for w in servo_walls(cfg.geometry)),
-            servo_start="\n".join(f"fix_modify {w} servo/integrate start" for w in servo_walls(cfg.geometry)),
         ))
     r_large = cfg.radius_m * cfg.size_ratio
     mono = cfg.size_ratio == 1.0

@@ -1,0 +1,1 @@
+"""Analyses of datasets that need no inference (DEM statistics of Table IV, Figs. 3-4)."""
