@@ -1,0 +1,153 @@
+"""High-level inference: Dataset + settings -> InferenceResult (forces, solve report, errors)."""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+import numpy as np
+
+from ..dataset import Dataset
+from ..errors import UserError
+from ..metrics import (ForceErrors, force_errors, force_errors_by_class, spurious_forces,
+                       stress_errors)
+from ..operators import stresses_from_forces
+from .problem import Cone, Objective, build_problem
+from .solution import InferenceError, Solution
+from .solvers import get_solver
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class InferenceSettings:
+    """What to solve and how. ``lam`` None means the method's default (1; none for
+    method 1). ``tol``: solver tolerance (gap and feasibility). ``solver_options``:
+    extra back-end keywords as (name, value) pairs, e.g. (("linear_solver", "qdldl"),)."""
+
+    method: int = 3
+    norm: int = 2
+    lam: float | None = None
+    objective: Objective = "norm"
+    cone: Cone = "soc"
+    facets: int = 8
+    solver: str = "clarabel"
+    tol: float = 1e-8
+    max_iter: int | None = None
+    solver_options: tuple[tuple[str, Any], ...] = ()
+
+    def to_dict(self) -> dict[str, Any]:
+        d = asdict(self)
+        d["solver_options"] = dict(self.solver_options)
+        return d
+
+
+@dataclass(frozen=True)
+class InferenceResult:
+    """Inferred forces with the solve report and, when a ground truth is known, errors.
+
+    ``force_errors``: ForceErrors per class ("all", "above_mean", "above_2mean");
+    ``stress_errors`` / ``withheld_stress_errors``: sigma_e per Voigt component over all
+    particles / over those without a stress; None when there is no ground truth."""
+
+    settings: InferenceSettings
+    solution: Solution
+    n_equations: int
+    n_unknowns: int
+    stress_pa: np.ndarray
+    force_errors: dict[str, ForceErrors] | None = None
+    stress_errors: dict[str, float] | None = None
+    withheld_stress_errors: dict[str, float] | None = None
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def forces_n(self) -> np.ndarray:
+        return self.solution.forces_n
+
+    def summary(self) -> dict[str, Any]:
+        """JSON-able summary (f_e, theta_e, sigma_e, status, timings, sizes)."""
+        s = self.solution
+        out: dict[str, Any] = {
+            "status": s.status, "native_status": s.native_status, "solver": s.solver,
+            "solver_version": s.solver_version, "formulation": s.formulation,
+            "iterations": s.iterations, "build_seconds": s.build_seconds,
+            "solve_seconds": s.solve_seconds, "objective": s.objective,
+            "objective_terms": {"eq_N_m": s.objective_terms[0], "st_N_m": s.objective_terms[1]},
+            "primal_residual": s.primal_residual, "dual_residual": s.dual_residual,
+            "n_equations": self.n_equations, "n_unknowns": self.n_unknowns,
+            "settings": self.settings.to_dict(),
+        }
+        if self.force_errors is not None:
+            out["f_e"] = self.force_errors["all"].f_e
+            out["theta_e"] = self.force_errors["all"].theta_e
+            out["force_errors"] = {k: asdict(v) for k, v in self.force_errors.items()}
+            out["sigma_e"] = self.stress_errors
+            out["sigma_e_withheld"] = self.withheld_stress_errors
+            out.update(self.extra)
+        return out
+
+
+def solve_settings(settings: InferenceSettings) -> dict[str, Any]:
+    """Back-end keyword arguments implied by the settings."""
+    kw: dict[str, Any] = {"tol": settings.tol}
+    if settings.max_iter is not None:
+        kw["max_iter"] = settings.max_iter
+    kw.update(dict(settings.solver_options))
+    return kw
+
+
+def infer(
+    ds: Dataset,
+    settings: InferenceSettings = InferenceSettings(),
+    *,
+    truth: Dataset | None = None,
+    true_contacts: np.ndarray | None = None,
+    require_optimal: bool = True,
+) -> InferenceResult:
+    """Infer the contact forces of ``ds``.
+
+    Errors are computed against ``truth`` (default: ``ds`` itself when it carries
+    forces; it must have the same contacts), averaged over ``true_contacts`` (mask,
+    default: the non-virtual contacts); forces on virtual contacts go to
+    ``extra["spurious"]``. Ground-truth stresses are K_st f_GT / V (spec section 6).
+    Raises InferenceError unless the solve is optimal (``require_optimal=False``
+    returns the result with its status instead).
+    """
+    try:
+        problem = build_problem(ds, method=settings.method, norm=settings.norm, lam=settings.lam,
+                                objective=settings.objective, cone=settings.cone,
+                                facets=settings.facets)
+    except ValueError as err:
+        raise UserError(str(err)) from None
+    solve = get_solver(settings.solver)
+    try:
+        solution = solve(problem, **solve_settings(settings))
+    except ValueError as err:
+        raise UserError(f"{settings.solver}: {err}") from None
+    log.info("inference: %s after %d iterations, %.3f s", solution.status, solution.iterations,
+             solution.solve_seconds)
+    if require_optimal:
+        solution.require_optimal()
+    stress = stresses_from_forces(ds, np.nan_to_num(solution.forces_n))
+    truth = truth if truth is not None else (ds if ds.force_n is not None else None)
+    fe = se = we = None
+    extra: dict[str, Any] = {}
+    if truth is not None:
+        if truth.force_n is None or truth.n_contacts != ds.n_contacts:
+            raise UserError("the ground truth must carry forces for the same contacts")
+        if true_contacts is None:
+            true_contacts = ~ds.virtual_mask
+        fe = force_errors_by_class(solution.forces_n, truth.force_n, ds.contact_normal,
+                                   true_contacts)
+        mean_true = float(np.linalg.norm(truth.force_n[true_contacts], axis=1).mean())
+        extra["spurious"] = spurious_forces(solution.forces_n, ds.virtual_mask, mean_true)
+        true_stress = stresses_from_forces(truth, truth.force_n)
+        se = stress_errors(stress, true_stress)
+        withheld = np.isnan(ds.stress_pa).any(axis=1)
+        we = stress_errors(stress, true_stress, withheld)
+    return InferenceResult(settings, solution, problem.n_equations, problem.n_unknowns, stress,
+                           fe, se, we, extra)
+
+
+__all__ = ["InferenceSettings", "InferenceResult", "InferenceError", "infer", "force_errors"]
