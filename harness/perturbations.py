@@ -21,6 +21,8 @@ from .errors import UserError
 #: stress-noise standard deviations per unit E (spec section 8): diagonal, off-diagonal
 NOISE_DIAGONAL = 1e-4
 NOISE_OFF_DIAGONAL = 5e-5
+#: the same per Voigt component (11, 22, 33, 23, 13, 12), in units of E
+STRESS_NOISE_FRACTION = np.array([NOISE_DIAGONAL] * 3 + [NOISE_OFF_DIAGONAL] * 3)
 
 
 def stress_noise_sd(ds: Dataset, scale: float = 1.0) -> np.ndarray:
@@ -30,7 +32,11 @@ def stress_noise_sd(ds: Dataset, scale: float = 1.0) -> np.ndarray:
 
 
 def add_stress_noise(ds: Dataset, scale: float, rng: np.random.Generator) -> Dataset:
-    """Independent Gaussian noise on every stress component: sd E*1e-4 (diagonal), E*5e-5 (shear), x scale."""
+    """Independent Gaussian noise on every stress component: sd E*1e-4 (diagonal), E*5e-5 (shear), x scale.
+
+    Missing (NaN) stresses stay missing."""
+    if scale < 0:
+        raise ValueError(f"noise scale must be >= 0, not {scale}")
     noise = rng.standard_normal(ds.stress_pa.shape) * stress_noise_sd(ds, scale)
     return ds.replace(stress_pa=ds.stress_pa + noise)
 
