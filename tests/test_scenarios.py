@@ -109,6 +109,7 @@ def test_expansion_crosses_sweep_cases_and_replicates(tmp_path, small_dir):
     ('title = "t"\ndataset = "d"\n[[chain]]\nstep = "stress_noise"\nscale = "$nope"\n', "unknown variable \\$nope"),
     ('title = "t"\ndataset = "d"\ncolour = "red"\n', "unknown key"),
     ('dataset = "d"\n', "missing key 'title'"),
+    ('title = "t"\n', "no dataset"),
     ('title = "t"\ndataset = "d"\n[sweep]\nx = []\n', "non-empty list"),
     ('title = "t"\ndataset = "d"\n[[cases.a]]\ninference = {method = 1}\n', "needs a 'label'"),
 ])

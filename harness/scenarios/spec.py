@@ -103,7 +103,7 @@ def parse_scenario(raw: dict[str, Any], path: Path) -> Scenario:
     kind = raw.get("kind", "inference")
     if kind not in KINDS:
         raise ScenarioError(f"{path}: kind must be one of {KINDS}, not {kind!r}")
-    for key in ("title",) + (("dataset",) if kind == "inference" else ()):
+    for key in ("title",):
         if key not in raw:
             raise ScenarioError(f"{path}: missing key {key!r}")
     chain = raw.get("chain", [])
@@ -194,6 +194,8 @@ def expand(scenario: Scenario, resolve=None) -> list[Point]:
                 labels[axis] = value
                 env[axis] = value
         where = f"{scenario.path}"
+        if not dataset:
+            raise ScenarioError(f"{where}: no dataset: set 'dataset' at the top or in every case")
         dataset = _substitute(dataset, env, f"{where}: dataset")
         inference = _substitute(inference, env, f"{where}: inference")
         steps = []
