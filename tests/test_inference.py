@@ -1,0 +1,135 @@
+"""Exact recovery, problem checks, statuses and the CLI of the inference engine."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from harness.dataset import Dataset
+from harness.inference import (InferenceError, InferenceSettings, build_problem, get_solver, infer,
+                               solve)
+from harness.inference.solvers import SolverNotAvailable
+from harness.errors import UserError
+
+from .synthetic import lattice_packing
+
+DATASETS = sorted(p for p in (Path(__file__).parents[1] / "datasets").glob("*/") if
+                  (p / "dataset.json").is_file())
+
+
+@pytest.fixture(scope="module")
+def packing():
+    return lattice_packing(5, seed=11, mean_force_n=0.1)
+
+
+def rel(a, b):
+    return np.linalg.norm(a - b) / np.linalg.norm(b)
+
+
+@pytest.mark.parametrize("kw", [
+    dict(),
+    dict(norm=1),
+    dict(objective="squared"),
+    dict(cone="pyramid", facets=8),
+    dict(method=2, lam=1.0),
+    dict(method=1),
+])
+def test_exact_stresses_recover_ground_truth(packing, kw):
+    result = infer(packing, InferenceSettings(**kw))
+    assert result.solution.status == "optimal"
+    assert rel(result.forces_n, packing.force_n) < 1e-5
+    assert result.force_errors["all"].f_e < 1e-5
+
+
+@pytest.mark.parametrize("folder", DATASETS or [pytest.param(None, marks=pytest.mark.skip(
+    reason="no datasets/*/ shipped yet"))], ids=lambda p: getattr(p, "name", "none"))
+def test_exact_recovery_on_shipped_datasets(folder):
+    ds = Dataset.load(folder)
+    from harness.operators import stresses_from_forces
+
+    ds = ds.replace(stress_pa=stresses_from_forces(ds, ds.force_n))  # exact stresses
+    result = infer(ds, InferenceSettings(tol=1e-10))
+    assert rel(result.forces_n, ds.force_n) < 1e-5
+
+
+def test_frictionless_contacts_carry_only_a_normal_force(packing):
+    pb = build_problem(packing)
+    n_wall = int(packing.is_wall_contact.sum())
+    assert pb.n_unknowns == 3 * packing.n_contacts - 2 * n_wall
+    f = solve(pb).forces_n
+    wall = packing.is_wall_contact
+    tang = f[wall] - np.einsum("ij,ij->i", f[wall], packing.contact_normal[wall])[:, None] \
+        * packing.contact_normal[wall]
+    assert np.abs(tang).max() < 1e-12 * np.abs(f).max()
+
+
+def test_noisy_solution_respects_the_cones(packing):
+    rng = np.random.default_rng(0)
+    from harness.perturbations import add_stress_noise
+
+    res = infer(add_stress_noise(packing, 1.0, rng))
+    f, n = res.forces_n, packing.contact_normal
+    fn = np.einsum("ij,ij->i", f, n)
+    ft = np.linalg.norm(f - fn[:, None] * n, axis=1)
+    scale = np.abs(fn).max()
+    assert fn.min() > -1e-7 * scale
+    assert np.all(ft <= packing.contact_friction * fn + 1e-7 * scale)
+    assert res.force_errors["all"].f_e > 1e-3  # noise does change the answer
+
+
+def test_problem_checks_its_shapes(packing):
+    pb = build_problem(packing)
+    import dataclasses
+
+    with pytest.raises(ValueError):
+        dataclasses.replace(pb, b=pb.b[:-1])
+    with pytest.raises(ValueError):
+        dataclasses.replace(pb, lam=None)
+    with pytest.raises(ValueError):
+        build_problem(packing, objective="squared", norm=1)
+    with pytest.raises(ValueError):
+        build_problem(packing, method=1, lam=1.0)
+    assert pb.n_equations == 12 * packing.n_particles
+
+
+def test_nonconverged_solve_is_reported_not_returned(packing):
+    pb = build_problem(packing)
+    sol = solve(pb, max_iter=2)
+    assert sol.status == "max_iter"
+    with pytest.raises(InferenceError):
+        sol.require_optimal()
+    with pytest.raises(InferenceError):
+        infer(packing, InferenceSettings(max_iter=2))
+    res = infer(packing, InferenceSettings(max_iter=2), require_optimal=False)
+    assert res.solution.status == "max_iter"
+
+
+def test_unknown_solver_is_a_clear_error(packing):
+    with pytest.raises(SolverNotAvailable, match="unknown solver"):
+        get_solver("gurobi-nope")
+    with pytest.raises(UserError, match="OSQP solves only"):
+        infer(packing, InferenceSettings(solver="osqp"))
+
+
+def test_cli_json_and_csv(packing, tmp_path, capsys):
+    from harness.cli import main
+
+    folder = packing.save(tmp_path / "ds")
+    out = tmp_path / "f.csv"
+    code = main(["infer", str(folder), "--json", "--stress-noise", "1", "--seed", "3",
+                 "--out", str(out)])
+    assert code == 0
+    report = json.loads(capsys.readouterr().out)
+    for key in ("f_e", "theta_e", "sigma_e", "status", "solve_seconds", "objective_terms",
+                "n_equations", "n_unknowns"):
+        assert key in report
+    assert len(report["sigma_e"]) == 6 and report["status"] == "optimal"
+    import pandas as pd
+
+    table = pd.read_csv(out)
+    assert len(table) == packing.n_contacts and list(table.columns[-3:]) == ["fx", "fy", "fz"]
+    assert main(["infer", str(tmp_path / "missing"), "--json"]) == 2
+    assert "not a dataset folder" in capsys.readouterr().err

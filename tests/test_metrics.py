@@ -1,0 +1,61 @@
+"""Spec section 7 error measures on hand-made cases."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from harness.metrics import (angle_errors_deg, force_errors, force_errors_by_class,
+                             magnitude_errors, normalised_errors, spurious_forces, stress_errors)
+
+N = np.array([[0, 0, 1.0], [1, 0, 0], [0, 1, 0], [0, 0, 1]])
+TRUE = np.array([[0, 0, 2.0], [1, 0, 0], [0, 1, 0], [0, 0, 1.0]])  # mean |f| = 1.25
+
+
+def test_magnitude_errors_are_differences_of_magnitudes():
+    f = np.array([[0, 2.0, 0], [2, 0, 0], [0, 1, 0], [0, 0, 0.5]])
+    np.testing.assert_allclose(magnitude_errors(f, TRUE), [0, 1, 0, -0.5])
+    e = force_errors(f, TRUE, N)
+    assert e.f_e == pytest.approx((0 + 1 + 0 + 0.5) / 4 / 1.25)
+    assert e.f_se == pytest.approx((1 - 0.5) / 4 / 1.25)
+    # normal parts: n.f - n.f_GT = [-2, 1, 0, -0.5]
+    assert e.f_n_e == pytest.approx(3.5 / 4 / 1.25)
+    assert e.f_n_se == pytest.approx(-1.5 / 4 / 1.25)
+    assert e.theta_e == pytest.approx(90 / 4)
+    np.testing.assert_allclose(normalised_errors(f, TRUE), [0, 0.8, 0, 0.4])
+
+
+def test_angles_and_zero_forces():
+    g = np.array([[1.0, 0, 0]] * 5 + [[0, 0, 0]] * 2)
+    f = np.array([[1, 0, 0], [0, 3, 0], [-1, 0, 0], [1, 1, 0], [0, 0, 0], [0, 0, 0], [1, 0, 0.0]])
+    np.testing.assert_allclose(angle_errors_deg(f, g), [0, 90, 180, 45, 90, 0, 90], atol=1e-6)
+    # nearly parallel vectors: the cosine is clipped, no NaN
+    assert np.isfinite(angle_errors_deg([[1, 1e-9, 0]], [[1 + 1e-16, 0, 0]])).all()
+
+
+def test_mask_and_classes():
+    f = TRUE * 1.1
+    mask = np.array([True, True, True, False])
+    e = force_errors(f, TRUE, N, mask)
+    assert e.n_contacts == 3 and e.f_e == pytest.approx(0.1)
+    classes = force_errors_by_class(f, TRUE, N)
+    assert classes["all"].n_contacts == 4
+    assert classes["above_mean"].n_contacts == 1  # only |f| = 2 > 1.25
+    assert classes["above_2mean"].n_contacts == 0 and np.isnan(classes["above_2mean"].f_e)
+
+
+def test_stress_errors_per_component():
+    t = np.array([[1.0, 2, 3, 0, 1, 1], [1, 2, 3, 0, -1, 1]])
+    s = t.copy()
+    s[0, 0] = 2.0
+    err = stress_errors(s, t)
+    assert err["11"] == pytest.approx(0.5) and err["22"] == 0
+    assert np.isnan(err["23"])  # true component identically zero
+    assert stress_errors(s, t, np.array([False, True]))["11"] == 0
+    assert list(err) == ["11", "22", "33", "23", "13", "12"]
+
+
+def test_spurious_forces():
+    f = np.array([[0, 0, 1.0], [0, 0, 3.0], [0, 0, 0]])
+    out = spurious_forces(f, np.array([False, True, True]), 2.0)
+    assert out == {"n_virtual": 2, "mean_norm": 0.75, "max_norm": 1.5}
