@@ -277,3 +277,44 @@ def test_report_lists_scenarios_in_order(tmp_path, small_dir):
     report = write_report(tmp_path / "results", tmp_path, tmp_path / "results" / "README.md").read_text()
     assert report.index("## first") < report.index("## basic")
     assert "mean ± sd" in report and "![" in report and "Points: 6" in report
+
+
+# ---- the default evaluator on the real 80-particle packing ---------------------------------
+
+def test_default_evaluator_recovers_exact_forces_invariantly(tmp_path, small_dir):
+    path = write_scenario(tmp_path, "exact", f"""
+        title = "exact data, method 3"
+        dataset = "{small_dir}/small"
+        [inference]
+        method = 3
+        [[cases.error]]
+        label = "exact"
+        chain = []
+        [[cases.error]]
+        label = "unit"
+        chain = [{{step = "unit_change", metres_per_unit = 1e-6}}]
+        [[cases.error]]
+        label = "origin"
+        chain = [{{step = "origin_shift"}}]
+        [[cases.error]]
+        label = "noise"
+        chain = [{{step = "stress_noise", scale = 1.0}}]
+        [outputs]
+        plot = "pdf"
+        contact_arrays = true
+        hue = "error"
+        y = ["f_se_norm"]
+        gaussian = true
+        """)
+    s = load_scenario(path)
+    regen = run_scenarios([s], tmp_path / "results", PointCache(tmp_path / "cache"), executor="serial")
+    assert not regen.summary.failures
+    agg = pd.read_csv(tmp_path / "results" / "exact" / "aggregate.csv").set_index("error")
+    for case in ("exact", "unit", "origin"):
+        assert agg.loc[case, "f_e_mean"] < 1e-5 and agg.loc[case, "sigma_e_33_mean"] < 1e-5, case
+        assert agg.loc[case, "theta_e_deg_mean"] < 1e-2, case
+    assert agg.loc["noise", "f_e_mean"] > 1e-3 and agg.loc["noise", "A_mean"] > 0
+    tidy = pd.read_csv(tmp_path / "results" / "exact" / "tidy.csv")
+    assert set(tidy["status"]) == {"optimal"} and (tidy["inference_method"] == 3).all()
+    prov = json.loads((tmp_path / "results" / "exact" / "provenance.json").read_text())
+    assert "f_se_norm_gaussian_sd" in prov["extras"]

@@ -58,7 +58,7 @@ def tidy_frame(scenario: Scenario, records: list[PointRecord]) -> pd.DataFrame:
         row.update(dataset_meta(p.dataset))
         row.update({f"inference_{k}": v for k, v in rec.material["inference"].items()})
         row.update({"chain": chain_text(p.chain), "seed": p.seed, "ok": rec.ok,
-                    "status": out.get("status", "error"), "error": out.get("error", ""),
+                    "status": out.get("status", "error"), "failure": out.get("error", ""),
                     "cached": rec.cached, "elapsed_s": out.get("elapsed_s", np.nan)})
         row.update(out.get("metrics", {}))
         rows.append(row)
@@ -240,6 +240,7 @@ def write_outputs(scenario: Scenario, records: list[PointRecord], summary: RunSu
         "scenario": scenario.name, "title": scenario.title, "paper_ref": scenario.paper_ref,
         "scenario_file": str(scenario.path.name), "config": scenario.raw,
         "n_points": len(records), "n_failed": len(failed),
+        "solver_status_counts": tidy["status"].value_counts().to_dict(),
         "failures": [{"point": r.point.describe(), "error": r.outcome.get("error")} for r in failed],
         "seeds": {"seed": scenario.seed, "replicates": scenario.replicates,
                   "rng": "numpy default_rng([seed, replicate, step index]) per perturbation step"},

@@ -118,6 +118,10 @@ def scenario_section(s: Scenario, folder: Path) -> str:
     out.append(f"Points: {prov['n_points']} ({prov['n_from_cache']} from cache, {prov['n_failed']} failed); "
                f"compute time {prov['compute_s_total']:.1f} s; git {prov.get('git_commit', '?')[:12]}; "
                f"solvers {', '.join(prov.get('solvers', []))}; executor {run.get('executor')} × {run.get('jobs')}.")
+    statuses = {k: v for k, v in prov.get("solver_status_counts", {}).items() if k != "optimal"}
+    if statuses:
+        out.append("- Solver status other than optimal (kept in the averages, see `status` in tidy.csv): "
+                   + ", ".join(f"{k}: {v}" for k, v in statuses.items()))
     for f in prov.get("failures", [])[:10]:
         out.append(f"- FAILED {f['point']}: {f['error']}")
     out.append("")

@@ -25,6 +25,11 @@ _TOP_KEYS = {"title", "paper_ref", "order", "kind", "description", "seed", "repl
              "chain", "sweep", "cases", "evaluator", "outputs", "expect", "dem_name"}
 
 
+#: columns of the tidy table that an axis may not be named after (an axis named like a
+#: dataset column, e.g. ``geometry``, must carry the same values)
+RESERVED = {"replicate", "chain", "seed", "ok", "status", "failure", "cached", "elapsed_s", "n_replicates"}
+
+
 class ScenarioError(UserError):
     """A scenario file is malformed: the message names the file and the key."""
 
@@ -123,6 +128,9 @@ def parse_scenario(raw: dict[str, Any], path: Path) -> Scenario:
                 raise ScenarioError(f"{path}: cases.{axis} entry {k + 1} needs a 'label'")
     if set(sweep) & set(cases):
         raise ScenarioError(f"{path}: axis name(s) {set(sweep) & set(cases)} used both in sweep and cases")
+    clash = (set(sweep) | set(cases)) & RESERVED
+    if clash:
+        raise ScenarioError(f"{path}: axis name(s) {', '.join(sorted(clash))} are reserved result columns")
     replicates = int(raw.get("replicates", 1))
     if replicates < 1:
         raise ScenarioError(f"{path}: replicates must be >= 1")
