@@ -11,10 +11,10 @@ from __future__ import annotations
 
 import numpy as np
 import scipy.sparse as sp
-import scipy.sparse.linalg as spla
 
-from harness.conventions import WALL, tangent_frames
+from harness.conventions import WALL
 from harness.dataset import Dataset
+from harness.inference.problem import local_basis
 from harness.operators import build_operators, stresses_from_forces
 
 WALL_NAMES = ("x-", "x+", "y-", "y+", "z-", "z+")
@@ -43,20 +43,6 @@ def _null_projector(K: sp.spmatrix, v: np.ndarray) -> np.ndarray:
         sol = lu.solve(np.concatenate([np.zeros(n), res]))
         out = out - sol[:n]
     return out
-
-
-def reduced_basis(normals: np.ndarray, frictional: np.ndarray) -> sp.csr_matrix:
-    """(3 N_c, n_u) map from local unknowns (f_n[, f_t1, f_t2]) to global forces."""
-    t1, t2 = tangent_frames(normals)
-    n_c = len(normals)
-    k = np.where(frictional, 3, 1)
-    first = np.concatenate([[0], np.cumsum(k)[:-1]])
-    frames = np.stack([normals, t1, t2], axis=2)  # (N_c, 3 xyz, 3 local)
-    rows = 3 * np.arange(n_c)[:, None, None] + np.arange(3)[None, :, None]
-    cols = first[:, None, None] + np.arange(3)[None, None, :]
-    rows, cols = np.broadcast_arrays(rows, cols)
-    use = np.broadcast_to((np.arange(3)[None, :] < k[:, None])[:, None, :], rows.shape)
-    return sp.csr_matrix((frames[use], (rows[use], cols[use])), shape=(3 * n_c, int(k.sum())))
 
 
 def lattice_packing(
@@ -142,7 +128,7 @@ def lattice_packing(
     )
 
     frictional = friction > 0
-    T = reduced_basis(normal, frictional)
+    T, _ = local_basis(normal, frictional)
     n_c = len(contact_p)
     k = np.where(frictional, 3, 1)
     first = np.concatenate([[0], np.cumsum(k)[:-1]])

@@ -1,0 +1,108 @@
+"""Scaling of the literal Eq. 12 solve with packing size; writes results/inference_scaling/.
+
+    python -m tests.benchmarks.scaling [--sizes 600 2500 10000 20000] [--time-limit 600]
+
+Synthetic jittered-lattice packings (tests/synthetic.py) with forces not balanced
+(speed only: b = K_st f + stress noise at scale 1), method 3, norm form, exact cones.
+Writes scaling.csv, scaling.png and provenance.json (versions, git commit, machine).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import subprocess
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from harness.inference import build_problem, solve
+from harness.perturbations import add_stress_noise
+
+from ..synthetic import lattice_packing
+
+OUT = Path(__file__).parents[2] / "results" / "inference_scaling"
+
+
+def side_for(n: int) -> tuple[int, int, int]:
+    k = round(n ** (1 / 3))
+    return (k, k, max(1, round(n / k**2)))
+
+
+def provenance() -> dict:
+    import clarabel
+    import scipy
+
+    def git(*a):
+        try:
+            return subprocess.run(["git", *a], capture_output=True, text=True,
+                                  cwd=OUT.parents[1]).stdout.strip()
+        except OSError:
+            return ""
+    return {
+        "git_commit": git("rev-parse", "HEAD"), "git_dirty": bool(git("status", "--porcelain", "--",
+                                                                        "harness/inference")),
+        "clarabel": clarabel.__version__, "numpy": np.__version__, "scipy": scipy.__version__,
+        "python": platform.python_version(), "machine": platform.machine(),
+        "processor": platform.processor(), "cpu_count": os.cpu_count(),
+        "load_average_at_start": os.getloadavg(),
+        "note": "shared 2-core machine; a concurrent DEM job may inflate timings",
+    }
+
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--sizes", type=int, nargs="+", default=[600, 2500, 10000, 20000])
+    ap.add_argument("--time-limit", type=float, default=600.0)
+    ap.add_argument("--configs", nargs="+", default=["faer1"])
+    args = ap.parse_args(argv)
+    configs = {"faer1": dict(), "faer2": dict(max_threads=2), "qdldl": dict(linear_solver="qdldl")}
+    OUT.mkdir(parents=True, exist_ok=True)
+    meta = provenance()
+    (OUT / "provenance.json").write_text(json.dumps(meta, indent=2) + "\n")
+    rows = []
+    csv = OUT / "scaling.csv"
+    for n in args.sizes:
+        t0 = time.perf_counter()
+        ds = lattice_packing(side_for(n), seed=1, mean_force_n=0.1, balanced=False)
+        ds = add_stress_noise(ds, 1.0, np.random.default_rng(0))
+        gen = time.perf_counter() - t0
+        pb = build_problem(ds)
+        for name in args.configs:
+            sol = solve(pb, time_limit=args.time_limit, **configs[name])
+            rows.append(dict(n_particles=ds.n_particles, n_contacts=ds.n_contacts,
+                             n_equations=pb.n_equations, n_unknowns=pb.n_unknowns, config=name,
+                             status=sol.status, iterations=sol.iterations,
+                             build_seconds=sol.build_seconds, solve_seconds=sol.solve_seconds,
+                             objective=sol.objective, generate_seconds=gen))
+            print(rows[-1], flush=True)
+            pd.DataFrame(rows).to_csv(csv, index=False)
+    plot(pd.DataFrame(rows))
+
+
+def plot(df: pd.DataFrame) -> None:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(5, 3.5))
+    for name, g in df.groupby("config"):
+        ok = g["status"] == "optimal"
+        ax.loglog(g["n_particles"], g["solve_seconds"] + g["build_seconds"], "o-", label=name)
+        ax.loglog(g.loc[~ok, "n_particles"], g.loc[~ok, "solve_seconds"], "rx", ms=10)
+    ax.axhline(0.5, color="grey", ls=":", lw=1)
+    ax.axhline(60, color="grey", ls=":", lw=1)
+    ax.set_xlabel("particles")
+    ax.set_ylabel("build + solve time (s)")
+    ax.set_title("literal Eq. 12, Clarabel (x: not optimal)", fontsize=9)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(OUT / "scaling.png", dpi=120)
+
+
+if __name__ == "__main__":
+    main()
