@@ -34,6 +34,10 @@ LABELS = {
 
 
 def label(name: str) -> str:
+    if name.startswith("sigma_e_w_"):
+        return rf"$\sigma^e_{{{name[-2:]}}}$ (withheld particles)"
+    if name.startswith("sigma_e_"):
+        return rf"$\sigma^e_{{{name[-2:]}}}$"
     return LABELS.get(name, name)
 
 

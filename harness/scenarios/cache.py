@@ -76,7 +76,7 @@ def source_hash(evaluator: str = "inference") -> str:
     for rel in SOURCE_FILES:
         p = root / rel
         if p.is_dir():
-            paths += [f for f in p.rglob("*.py")]
+            paths += [f for f in p.rglob("*.py") if f.name != "cli.py"]  # a CLI never changes a number
         elif p.is_file():
             paths.append(p)
     if evaluator != "inference":

@@ -126,7 +126,7 @@ def execute_run(scenarios: list[Scenario], results_dir: Path, args) -> tuple[int
     if summary:
         for rec in summary.failures:
             print(f"  failed: {rec.point.describe()}\n    {rec.outcome.get('error')}", file=sys.stderr)
-    return (1 if n_fail else 0), regen
+    return (1 if n_fail or regen.skipped else 0), regen
 
 
 def _run(args) -> int:

@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from ..errors import UserError
 from .cache import PointCache
 from .outputs import write_outputs
 from .runner import PointRecord, RunSummary, run_points
@@ -42,7 +43,11 @@ def run_dem_scenario(scenario: Scenario, out_dir: Path) -> str | None:
     if run is None:
         return "harness.analysis.dem_statistics has no run(name, out_dir) yet"
     out_dir.mkdir(parents=True, exist_ok=True)
-    run(scenario.raw.get("dem_name", scenario.name), out_dir)
+    try:
+        run(scenario.raw.get("dem_name", scenario.name), out_dir)
+    except Exception as err:  # noqa: BLE001 -- one missing table must not stop the others
+        log.debug("DEM statistics %s failed", scenario.name, exc_info=True)
+        return f"failed: {type(err).__name__}: {err}"
     return None
 
 
@@ -54,8 +59,14 @@ def run_scenarios(scenarios: list[Scenario], results_dir: Path, cache: PointCach
     started = datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
     out = Regeneration(summary=None)
     inference = [s for s in scenarios if s.kind == "inference"]
-    points_of = {s.name: expand(s) for s in inference}
-    all_points = [p for s in inference for p in points_of[s.name]]
+    points_of: dict[str, list] = {}
+    for s in inference:
+        try:
+            points_of[s.name] = expand(s)
+        except UserError as err:  # e.g. a dataset not built yet: the other scenarios go on
+            out.skipped[s.name] = str(err)
+            log.warning("skipping %s: %s", s.name, err)
+    all_points = [p for pts in points_of.values() for p in pts]
     if all_points:
         out.summary = run_points(all_points, cache, executor=executor, jobs=jobs, scheduler=scheduler,
                                  on_plan=on_plan, on_done=on_done)
@@ -69,6 +80,8 @@ def run_scenarios(scenarios: list[Scenario], results_dir: Path, cache: PointCach
                         "scenarios_in_run": [s.name for s in scenarios]}}
     for s in scenarios:
         folder = results_dir / s.name
+        if s.name in out.skipped:
+            continue
         if s.kind == "dem":
             t = time.perf_counter()
             reason = run_dem_scenario(s, folder)
