@@ -71,3 +71,18 @@ def test_clarabel_formulations_agree(noisy, formulation, kw):
     got = solve(pb, formulation=formulation, linear_solver="qdldl")
     assert got.status == "optimal"
     assert abs(got.objective - ref.objective) <= 1e-6 * ref.objective
+
+
+def test_literal_optimum_is_a_weighted_squared_optimum(noisy):
+    """KKT of Eq. 12: x* also minimises w ||A_eq x||^2 + ||A_st x - b||^2 (same cones) with
+    w = lambda ||r_st*|| / ||r_eq*||, so the squared form with that weight reproduces the
+    literal optimum (the basis of an outer-weight solution strategy)."""
+    import dataclasses
+
+    pb = build_problem(noisy)
+    lit = solve(pb, tol=1e-10)
+    eq, st_ = lit.objective_terms
+    w = pb.lam * st_ / eq
+    sq = solve(dataclasses.replace(pb, objective="squared", lam=w), tol=1e-10)
+    x = pb.unknowns(sq.forces_n)
+    assert abs(pb.objective_value(x) - lit.objective) <= 1e-6 * lit.objective
