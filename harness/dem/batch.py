@@ -8,8 +8,6 @@ import tomllib
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
-import pandas as pd
-
 from ..errors import UserError
 from .config import DemConfig
 from .deck import TEMPLATE_DIR
@@ -47,9 +45,9 @@ def _build_one(variant: str | None, cfg: DemConfig, out_dir: Path, cache_dir: Pa
         if target.exists():
             shutil.rmtree(target)
         ds.replace(meta={**ds.meta, "name": name}).save(target)
-        thermo = pd.read_csv(result.folder / THERMO_FILE)
-        thermo[thermo["Step"] <= ds.meta["loading"]["dump_timestep"]].to_csv(target / THERMO_FILE, index=False)
+        shutil.copy(result.folder / f"stage{ds.meta['loading']['stage']}" / THERMO_FILE, target / THERMO_FILE)
         names.append(name)
+    names += [f"LEFT OUT {dataset_name(cfg, cfg.pressures_pa[s], variant)}: {why}" for s, why in result.missing.items()]
     return names
 
 

@@ -49,7 +49,7 @@ class DemConfig:
     #: relaxation is checked every chunk_steps (each run's set-up kicks the servo walls,
     #: so a chunk must span many damping times); a stage gives up after max_stage_steps
     chunk_steps: int = 20000
-    max_stage_steps: int = 1_500_000
+    max_stage_steps: int = 600_000
     #: damped steps after the rest criterion is met; the dump is at the last of them
     settle_steps: int = 20000
     #: rest when KE < ke_tol x (P V_box) (P/E) and every servo force is within force_tol

@@ -54,6 +54,8 @@ class DemResult:
     datasets: list[Dataset]
     cached: bool
     attempts: list[dict] = field(default_factory=list)
+    #: stage index -> why it was never accepted (left out of datasets)
+    missing: dict[int, str] = field(default_factory=dict)
 
 
 @lru_cache(maxsize=1)
@@ -85,18 +87,25 @@ def load_cached(cfg: DemConfig, cache_dir: Path = DEFAULT_CACHE) -> DemResult | 
     if not done.is_file():
         return None
     info = json.loads(done.read_text())
-    datasets = [Dataset.load(folder / f"stage{k}") for k in range(len(cfg.pressures_pa))]
-    return DemResult(cfg, folder, datasets, cached=True, attempts=info["attempts"])
+    datasets = [Dataset.load(folder / f"stage{k}") for k in info["accepted_stages"]]
+    missing = {int(k): v for k, v in info["missing_stages"].items()}
+    return DemResult(cfg, folder, datasets, cached=True, attempts=info["attempts"], missing=missing)
 
 
 def run_dem(cfg: DemConfig, *, cache_dir: Path = DEFAULT_CACHE, n_procs: int = 1, timeout_s: float = 3600.0,
             max_attempts: int = 3, progress: bool = True) -> DemResult:
-    """Accepted ground-truth datasets (one per pressure stage) of ``cfg``, cached."""
+    """Accepted ground-truth datasets (one per pressure stage) of ``cfg``, cached.
+
+    Each stage is accepted on its own: attempts go on (relax longer, then new seeds)
+    while a stage is missing; stages never accepted are left out with the reason.
+    """
     cached = load_cached(cfg, cache_dir)
     if cached is not None:
         return cached
     folder = cache_dir / run_key(cfg)
     attempts: list[dict] = []
+    accepted: dict[int, Path] = {}
+    reasons: dict[int, str] = {}
     # attempt plan: as asked; relax longer (criteria 100x / 10x tighter); then new seeds
     plan = [cfg, cfg.with_(ke_tol=cfg.ke_tol / 100, force_tol=cfg.force_tol / 10)]
     plan += [cfg.with_(seed=cfg.seed + k) for k in range(1, max(1, max_attempts - 1))]
@@ -107,22 +116,40 @@ def run_dem(cfg: DemConfig, *, cache_dir: Path = DEFAULT_CACHE, n_procs: int = 1
         started = time.time()
         render(attempt_cfg, run_dir)
         _run_liggghts(run_dir, attempt_cfg, n_procs=n_procs, timeout_s=timeout_s, progress=progress)
-        datasets, reports, reason = _assemble(run_dir, attempt_cfg)
+        datasets, reports, stage_reasons = _assemble(run_dir, attempt_cfg)
         attempts.append({"attempt": k, "seed": attempt_cfg.seed, "ke_tol": attempt_cfg.ke_tol,
                          "force_tol": attempt_cfg.force_tol, "wall_seconds": round(time.time() - started, 1),
-                         "accepted": reason is None, "reason": reason, "equilibrium": reports})
-        if reason is None:
-            for s, ds in enumerate(datasets):
-                ds.replace(meta={**ds.meta, "attempts": attempts}).save(folder / f"stage{s}")
-            read_thermo(run_dir / "screen.log").to_csv(folder / THERMO_FILE, index=False)
-            (folder / "result.json").write_text(json.dumps({"config": cfg.to_dict(), "attempts": attempts}, indent=2))
-            result = load_cached(cfg, cache_dir)
-            assert result is not None
-            result.cached = False
-            return result
-        log.warning("attempt %d not accepted: %s", k, reason)
-    raise DemRunError(f"no attempt reached equilibrium ({len(attempts)} tried); see {folder}:\n"
-                      + "\n".join(f"  attempt {a['attempt']} (seed {a['seed']}): {a['reason']}" for a in attempts))
+                         "accepted_stages": [s for s, r in enumerate(stage_reasons) if r is None and s not in accepted],
+                         "reasons": stage_reasons, "equilibrium": reports})
+        thermo = read_thermo(run_dir / "screen.log")
+        for s, (ds, reason) in enumerate(zip(datasets, stage_reasons)):
+            if s in accepted:
+                continue
+            if reason is not None:
+                reasons[s] = f"attempt {k} (seed {attempt_cfg.seed}): {reason}"
+                continue
+            target = ds.replace(meta={**ds.meta, "attempts": attempts}).save(folder / f"stage{s}")
+            thermo[thermo["Step"] <= ds.meta["loading"]["dump_timestep"]].to_csv(target / THERMO_FILE, index=False)
+            accepted[s] = target
+            reasons.pop(s, None)
+        for s in range(len(datasets), len(cfg.pressures_pa)):
+            if s not in accepted:
+                reasons[s] = f"attempt {k} (seed {attempt_cfg.seed}): " + (
+                    stage_reasons[-1] if len(stage_reasons) > len(datasets) else "the stage wrote no dump")
+        if len(accepted) == len(cfg.pressures_pa):
+            break
+        log.warning("attempt %d: stages %s not accepted", k, sorted(reasons))
+    if not accepted:
+        raise DemRunError(f"no stage reached equilibrium ({len(attempts)} attempts); see {folder}:\n"
+                          + "\n".join(f"  stage {s}: {r}" for s, r in sorted(reasons.items())))
+    missing = {s: r for s, r in reasons.items() if s not in accepted}
+    (folder / "result.json").write_text(json.dumps(
+        {"config": cfg.to_dict(), "attempts": attempts, "accepted_stages": sorted(accepted),
+         "missing_stages": {str(s): r for s, r in sorted(missing.items())}}, indent=2))
+    result = load_cached(cfg, cache_dir)
+    assert result is not None
+    result.cached = False
+    return result
 
 
 def _command(n_procs: int) -> list[str]:
@@ -196,21 +223,20 @@ class _progress_bar:
         self.bar.close()
 
 
-def _assemble(run_dir: Path, cfg: DemConfig) -> tuple[list[Dataset], list[dict], str | None]:
-    """Datasets and equilibrium figures of every stage, and why the attempt fails (or None)."""
+def _assemble(run_dir: Path, cfg: DemConfig) -> tuple[list[Dataset], list[dict], list[str | None]]:
+    """Datasets, equilibrium figures and rejection reason (None = accepted) of every dumped stage."""
     markers = read_markers(run_dir / "screen.log")
     inserted = next((int(m[1]) for m in markers if m[0] == "INSERTED"), 0)
     if inserted != cfg.n_particles:
-        return [], [], (f"insertion placed {inserted} of {cfg.n_particles} particles "
-                        f"(box too small for a loose packing?)")
-    datasets, reports = [], []
-    reason = None
+        return [], [], [f"insertion placed {inserted} of {cfg.n_particles} particles "
+                         f"(box too small for a loose packing?)"]
+    datasets, reports, reasons = [], [], []
     for k, pressure in enumerate(cfg.pressures_pa):
         stage = [m for m in markers if m[:2] == ["STAGE", str(k)]]
         relaxed = any(m[2] == "RELAXED" for m in stage)
         dumped = next((m for m in stage if m[2] == "DUMPED"), None)
         if dumped is None:
-            return datasets, reports, f"stage {k} wrote no dump"
+            return datasets, reports, reasons
         fields = dict(item.split("=", 1) for item in dumped[3:])
         walls = {name: float(v.split(",")[0]) for name, v in fields.items() if name in WALLS}
         meta = {
@@ -233,10 +259,11 @@ def _assemble(run_dir: Path, cfg: DemConfig) -> tuple[list[Dataset], list[dict],
         ds = ds.replace(meta={**ds.meta, "equilibrium": report})
         datasets.append(ds)
         reports.append(report)
-        if reason is None and not (report["equilibrium_residual"] <= GLOBAL_TOL
-                                   and report["max_force_residual"] <= PARTICLE_TOL):
+        reason = None
+        if not (report["equilibrium_residual"] <= GLOBAL_TOL and report["max_force_residual"] <= PARTICLE_TOL):
             reason = (f"stage {k} ({pressure:g} Pa) not at rest: |K_eq f|/|K_st f| = "
                       f"{report['equilibrium_residual']:.2e} (tol {GLOBAL_TOL:g}), worst particle force "
                       f"residual {report['max_force_residual']:.2e} (tol {PARTICLE_TOL:g})"
                       + ("" if relaxed else "; the deck's rest criterion was never met"))
-    return datasets, reports, reason
+        reasons.append(reason)
+    return datasets, reports, reasons
