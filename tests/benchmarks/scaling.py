@@ -59,13 +59,14 @@ def main(argv=None) -> None:
     ap.add_argument("--sizes", type=int, nargs="+", default=[600, 2500, 10000, 20000])
     ap.add_argument("--time-limit", type=float, default=600.0)
     ap.add_argument("--configs", nargs="+", default=["faer1"])
+    ap.add_argument("--append", action="store_true", help="add rows to an existing scaling.csv")
     args = ap.parse_args(argv)
     configs = {"faer1": dict(), "faer2": dict(max_threads=2), "qdldl": dict(linear_solver="qdldl")}
     OUT.mkdir(parents=True, exist_ok=True)
     meta = provenance()
     (OUT / "provenance.json").write_text(json.dumps(meta, indent=2) + "\n")
-    rows = []
     csv = OUT / "scaling.csv"
+    rows = pd.read_csv(csv).to_dict("records") if args.append and csv.is_file() else []
     for n in args.sizes:
         t0 = time.perf_counter()
         ds = lattice_packing(side_for(n), seed=1, mean_force_n=0.1, balanced=False)
