@@ -133,3 +133,34 @@ def test_cli_json_and_csv(packing, tmp_path, capsys):
     assert len(table) == packing.n_contacts and list(table.columns[-3:]) == ["fx", "fy", "fz"]
     assert main(["infer", str(tmp_path / "missing"), "--json"]) == 2
     assert "not a dataset folder" in capsys.readouterr().err
+
+
+@pytest.fixture(scope="module")
+def small_liggghts():
+    """The 80-sphere LIGGGHTS packing kept in tests/data (stresses exact: K_st f_GT / V)."""
+    from harness.dem.assemble import assemble_stage
+    from harness.dem.config import DemConfig
+
+    from .datafiles import SMALL_CONFIG, SMALL_STAGE, SMALL_WALL_POSITIONS
+
+    return assemble_stage(SMALL_STAGE, DemConfig(**SMALL_CONFIG), SMALL_WALL_POSITIONS,
+                          {"materials": {"youngs_modulus_pa": 1e9, "friction_pp": 0.4}})
+
+
+def test_exact_recovery_on_real_liggghts_packing(small_liggghts):
+    ds = small_liggghts
+    result = infer(ds)
+    assert rel(result.forces_n, ds.force_n) < 1e-5  # measured 2e-11
+    assert result.force_errors["all"].theta_e < 1e-4
+
+
+@pytest.mark.parametrize("transform", ["change_length_unit", "shift_origin"])
+def test_real_packing_invariance_with_perturbation_steps(small_liggghts, transform):
+    import harness.perturbations as pert
+
+    noisy = pert.add_stress_noise(small_liggghts, 1.0, np.random.default_rng(5))
+    base = infer(noisy)
+    moved = infer(getattr(pert, transform)(noisy), truth=noisy)
+    assert rel(moved.forces_n, base.forces_n) < 1e-4
+    assert abs(moved.force_errors["all"].f_e - base.force_errors["all"].f_e) \
+        <= 1e-4 * base.force_errors["all"].f_e
