@@ -1,0 +1,392 @@
+"""Read and validate a measured-data folder into a Dataset (SI units, no forces).
+
+Layered as in ASE's readers: find the table files -> read each into a frame of text or
+numbers -> check and convert columns by their header name -> assemble the Dataset ->
+check the geometry (bodies, duplicates, contact points, normals) -> warn about the
+topology (particles without contacts, separate clusters). Every error names the file,
+the row (line of a CSV file) and the id; warnings are returned and logged.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from ..conventions import WALL
+from ..dataset import STRESS_COLUMNS, Dataset
+from .config import CONFIG_NAME, MeasuredConfig, load_config
+from .errors import MeasuredDataError, did_you_mean
+
+log = logging.getLogger(__name__)
+
+FORMATS = ("csv", "parquet")
+TABLE_COLUMNS = {
+    "particles": (["id", "x", "y", "z", *STRESS_COLUMNS], ["radius", "volume"]),
+    "contacts": (["id", "body1", "body2", "x", "y", "z"], ["nx", "ny", "nz", "mu"]),
+    "walls": (["name", "nx", "ny", "nz", "x", "y", "z"], []),
+}
+_MISSING_WORDS = {"", "nan", "na", "n/a", "none", "null"}
+
+
+@dataclass(frozen=True)
+class MeasuredData:
+    """A validated measured dataset: the Dataset (SI, ``force_n`` None), its constants,
+    the contact ids of the contacts table (row order = Dataset contact order), the
+    folder and the warnings raised while reading it."""
+
+    dataset: Dataset
+    config: MeasuredConfig
+    contact_ids: np.ndarray
+    folder: Path
+    warnings: tuple[str, ...] = ()
+    sources: dict[str, str] = field(default_factory=dict)
+
+    @property
+    def n_missing_stresses(self) -> int:
+        return int(np.isnan(self.dataset.stress_pa).any(axis=1).sum())
+
+
+class _Table:
+    """One table file: its frame and how to name a row in a message."""
+
+    def __init__(self, path: Path, frame: pd.DataFrame):
+        self.path, self.frame = path, frame
+        self.csv = path.suffix == ".csv"
+        self.ids: pd.Series | None = None
+
+    @property
+    def name(self) -> str:
+        return self.path.name
+
+    def where(self, row: int) -> str:
+        place = f"line {row + 2}" if self.csv else f"row {row + 1}"
+        ident = ""
+        if self.ids is not None:
+            key = "name" if self.path.stem == "walls" else "id"
+            ident = f" ({self.path.stem[:-1]} {key} {self.ids.iloc[row]!r})"
+        return f"{self.path}, {place}{ident}"
+
+    def fail(self, rows: np.ndarray, message: str) -> None:
+        rows = np.flatnonzero(rows) if np.asarray(rows).dtype == bool else np.asarray(rows)
+        if len(rows):
+            more = f" (and {len(rows) - 1} more row{'s' if len(rows) > 2 else ''})" if len(rows) > 1 else ""
+            raise MeasuredDataError(f"{self.where(int(rows[0]))}: {message(int(rows[0])) if callable(message) else message}{more}")
+
+    def text(self, column: str) -> pd.Series:
+        """A column as stripped text ('' for blank); integral floats without '.0'."""
+        s = self.frame[column]
+        if pd.api.types.is_integer_dtype(s):
+            return s.astype(str)
+        if pd.api.types.is_float_dtype(s):
+            v = s.to_numpy(float)
+            integral = np.isfinite(v) & (v == np.round(v))
+            out = s.astype(str)
+            out[integral] = v[integral].astype(np.int64).astype(str)
+            out[np.isnan(v)] = ""
+            return out
+        return s.map(lambda c: "" if c is None or (isinstance(c, float) and np.isnan(c)) else str(c).strip())
+
+    def numbers(self, column: str, allow_blank: bool = False) -> np.ndarray:
+        """A numeric column; non-numeric cells, infinities and (unless allowed) blanks are errors."""
+        s = self.frame[column]
+        if pd.api.types.is_bool_dtype(s):
+            self.fail(np.ones(len(s), bool), f"column {column!r} holds true/false values, not numbers")
+        if pd.api.types.is_numeric_dtype(s):
+            values = s.to_numpy(float)
+        else:
+            txt = self.text(column)
+            blank = txt.str.lower().isin(_MISSING_WORDS).to_numpy()
+            parsed = pd.to_numeric(txt.where(~blank, None), errors="coerce").to_numpy(float)
+            bad = np.isnan(parsed) & ~blank
+            self.fail(bad, lambda r: f"column {column!r}: {txt.iloc[r]!r} is not a number")
+            values = parsed
+        self.fail(np.isinf(values), lambda r: f"column {column!r}: infinite value {values[r]}")
+        if not allow_blank:
+            what = ("blank" if self.csv else "missing") + " or NaN"
+            self.fail(np.isnan(values), f"column {column!r}: {what} value (only the stress columns "
+                                        "s11 ... s12 may be blank, for a missing stress)")
+        return values
+
+
+def find_table(folder: Path, name: str, required: bool = True) -> Path | None:
+    """folder/<name>.csv or folder/<name>.parquet (exactly one of them)."""
+    found = [folder / f"{name}.{ext}" for ext in FORMATS if (folder / f"{name}.{ext}").is_file()]
+    if len(found) > 1:
+        raise MeasuredDataError(f"{folder}: both {found[0].name} and {found[1].name} exist; keep one")
+    if not found:
+        if required:
+            present = sorted(p.name for p in folder.iterdir()) if folder.is_dir() else []
+            hint = did_you_mean(f"{name}.csv", present) or did_you_mean(f"{name}.parquet", present)
+            raise MeasuredDataError(f"{folder}: {name}.csv or {name}.parquet is missing{hint}")
+        return None
+    return found[0]
+
+
+def read_table(path: Path, kind: str) -> _Table:
+    """Read one table and check its columns (missing ones named, with the close name)."""
+    try:
+        if path.suffix == ".csv":
+            frame = pd.read_csv(path, dtype=str, keep_default_na=False, skipinitialspace=True)
+        else:
+            frame = pd.read_parquet(path)
+    except pd.errors.EmptyDataError:
+        raise MeasuredDataError(f"{path}: the file is empty (a header line is needed)") from None
+    except Exception as err:  # pyarrow and the CSV parser raise many types; all mean "unreadable"
+        raise MeasuredDataError(f"{path}: cannot be read: {err}") from None
+    frame.columns = [str(c).strip() for c in frame.columns]
+    required, optional = TABLE_COLUMNS[kind]
+    known = required + optional
+    dup = [c for c in set(frame.columns) if list(frame.columns).count(c) > 1]
+    if dup:
+        raise MeasuredDataError(f"{path}: column {dup[0]!r} appears twice")
+    unknown = [c for c in frame.columns if c not in known]
+    for col in required:
+        if col not in frame.columns:
+            hint = did_you_mean(col, unknown)
+            raise MeasuredDataError(f"{path}: missing column {col!r}{hint}; the {kind} table needs "
+                                    f"{', '.join(required)}" + (f" (optional: {', '.join(optional)})" if optional else ""))
+    if kind == "particles" and not {"radius", "volume"} & set(frame.columns):
+        hint = did_you_mean("radius", unknown) or did_you_mean("volume", unknown)
+        raise MeasuredDataError(f"{path}: needs a 'radius' or a 'volume' column{hint}")
+    if kind == "contacts":
+        normal = [c for c in ("nx", "ny", "nz") if c in frame.columns]
+        if normal and len(normal) < 3:
+            raise MeasuredDataError(f"{path}: give all of nx, ny, nz or none of them (found {', '.join(normal)})")
+    for col in unknown:
+        hint = did_you_mean(col, [c for c in known if c not in frame.columns])
+        if hint:  # a probable misspelling of an optional column is an error, not a silent skip
+            raise MeasuredDataError(f"{path}: unknown column {col!r}{hint}")
+        log.info("%s: column %r is not used", path, col)
+    return _Table(path, frame)
+
+
+def _unique_ids(table: _Table, values: pd.Series, what: str) -> None:
+    dup = values.duplicated(keep="first").to_numpy()
+    if dup.any():
+        r = int(np.flatnonzero(dup)[0])
+        first = int(np.flatnonzero((values == values.iloc[r]).to_numpy())[0])
+        place = f"line {first + 2}" if table.csv else f"row {first + 1}"
+        table.fail(dup, f"duplicate {what} {values.iloc[r]!r} (first at {place})")
+
+
+def read_measured(folder: str | Path) -> MeasuredData:
+    """Read, check and convert a measured-data folder (docs/measured_data.md)."""
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise MeasuredDataError(f"{folder}: not a folder")
+    cfg = load_config(folder / CONFIG_NAME)
+    cfg.inference_settings()  # unknown [inference] keys fail now, not after reading the tables
+    warnings: list[str] = []
+    L, S = cfg.length_unit_m, cfg.stress_unit_pa
+
+    # ---- particles
+    pt = read_table(find_table(folder, "particles"), "particles")
+    pid = pt.numbers("id")
+    pt.fail(pid != np.round(pid), lambda r: f"particle id {pid[r]!r} is not an integer")
+    pid = pid.astype(np.int64)
+    pt.ids = pd.Series(pid)
+    _unique_ids(pt, pt.ids, "particle id")
+    centre = np.column_stack([pt.numbers(c) for c in ("x", "y", "z")]) * L
+    radius = pt.numbers("radius") * L if "radius" in pt.frame else None
+    volume = pt.numbers("volume") * L**3 if "volume" in pt.frame else None
+    for arr, col in ((radius, "radius"), (volume, "volume")):
+        if arr is not None:
+            pt.fail(arr <= 0, lambda r, col=col: f"{col} must be > 0")
+    if radius is None:
+        radius = np.cbrt(3 * volume / (4 * np.pi))
+    if volume is None:
+        volume = 4.0 / 3.0 * np.pi * radius**3
+    stress = np.column_stack([pt.numbers(c, allow_blank=True) for c in STRESS_COLUMNS]) * S
+    n_blank = np.isnan(stress).sum(axis=1)
+    partial = (n_blank > 0) & (n_blank < 6)
+    if partial.any():
+        r = int(np.flatnonzero(partial)[0])
+        warnings.append(f"{pt.where(r)}: {n_blank[r]} of the 6 stress components are blank; the whole stress "
+                        f"of this particle is treated as missing ({int(partial.sum())} such particle(s))")
+        stress[partial] = np.nan
+    index_of = pd.Series(np.arange(len(pid)), index=pid.astype(str))
+
+    # ---- walls
+    wall_path = find_table(folder, "walls", required=False)
+    wall_name: tuple[str, ...] = ()
+    wall_normal, wall_point = np.zeros((0, 3)), np.zeros((0, 3))
+    if wall_path is not None:
+        wt = read_table(wall_path, "walls")
+        names = wt.text("name")
+        wt.ids = names
+        wt.fail((names == "").to_numpy(), "blank wall name")
+        _unique_ids(wt, names, "wall name")
+        clash = names.isin(index_of.index).to_numpy()
+        wt.fail(clash, lambda r: f"wall name {names.iloc[r]!r} is also a particle id; rename the wall")
+        wall_name = tuple(names)
+        wall_normal = np.column_stack([wt.numbers(c) for c in ("nx", "ny", "nz")])
+        length = np.linalg.norm(wall_normal, axis=1)
+        wt.fail(length < 1e-9, "zero-length wall normal")
+        wall_normal = wall_normal / length[:, None]
+        wall_point = np.column_stack([wt.numbers(c) for c in ("x", "y", "z")]) * L
+    wall_of = pd.Series(np.arange(len(wall_name)), index=list(wall_name), dtype=np.int64)
+
+    # ---- contacts
+    ct = read_table(find_table(folder, "contacts"), "contacts")
+    cid = ct.text("id")
+    ct.ids = cid
+    ct.fail((cid == "").to_numpy(), "blank contact id")
+    _unique_ids(ct, cid, "contact id")
+    n_c = len(cid)
+    body_index, body_wall = [], []
+    for col in ("body1", "body2"):
+        txt = ct.text(col)
+        part = txt.map(index_of).to_numpy()
+        wall = txt.map(wall_of).to_numpy()
+        # "12.0" written by a spreadsheet is particle 12
+        retry = np.isnan(part.astype(float)) & np.isnan(wall.astype(float))
+        if retry.any():
+            alt = pd.to_numeric(txt[retry], errors="coerce")
+            alt = alt.where(alt == alt.round()).map(lambda v: "" if np.isnan(v) else str(int(v)))
+            part[retry] = alt.map(index_of).to_numpy()
+        part, wall = part.astype(float), wall.astype(float)
+        unknown = np.isnan(part) & np.isnan(wall)
+
+        def message(r, col=col, txt=txt):
+            value = txt.iloc[r]
+            if value == "":
+                return f"{col} is blank"
+            hint = did_you_mean(value, wall_name) if wall_name else ""
+            walls = (f"wall names: {', '.join(wall_name)}" if wall_name
+                     else "no walls table, so no wall names")
+            return f"{col} = {value!r} is neither a particle id nor a wall name{hint} ({walls})"
+
+        ct.fail(unknown, message)
+        body_index.append(np.where(np.isnan(part), -1, part).astype(np.int64))
+        body_wall.append(np.where(np.isnan(wall), -1, wall).astype(np.int64))
+    (p1, p2), (w1, w2) = body_index, body_wall
+    ct.fail((p1 < 0) & (p2 < 0), "both bodies are walls; a contact needs at least one particle")
+    ct.fail((p1 >= 0) & (p1 == p2), lambda r: f"body1 and body2 are the same particle {pid[p1[r]]}")
+    swapped = p1 < 0  # body1 is the wall: p(a) must be the particle
+    p = np.where(swapped, p2, p1)
+    q = np.where(swapped, WALL, p2)
+    w = np.where(swapped, w1, np.where(p2 < 0, w2, WALL))
+    is_wall = q == WALL
+    point = np.column_stack([ct.numbers(c) for c in ("x", "y", "z")]) * L
+
+    # duplicates: the same particle pair, or the same particle against the same wall
+    lo = np.where(is_wall, p, np.minimum(p, q))
+    hi = np.where(is_wall, -1 - w, np.maximum(p, q))
+    key = pd.Series(list(zip(lo.tolist(), hi.tolist())))
+    dup = key.duplicated().to_numpy()
+    if dup.any():
+        r = int(np.flatnonzero(dup)[0])
+        target = key.iloc[r]
+        first = int(np.flatnonzero(key.map(lambda k: k == target).to_numpy(bool))[0])
+        bodies = (f"particle {pid[p[r]]} and wall {wall_name[w[r]]!r}" if is_wall[r]
+                  else f"particles {pid[p[r]]} and {pid[q[r]]}")
+        ct.fail(dup, f"duplicate contact between {bodies} (already contact id {cid.iloc[first]!r})")
+
+    # contact points near both bodies' surfaces
+    tol = cfg.contact_point_tolerance
+    gap_p = np.abs(np.linalg.norm(point - centre[p], axis=1) - radius[p]) / radius[p]
+    qq = np.where(is_wall, 0, q)
+    gap_q = np.abs(np.linalg.norm(point - centre[qq], axis=1) - radius[qq]) / radius[qq]
+    if len(wall_name):
+        ww = np.where(is_wall, w, 0)
+        plane = np.abs(np.einsum("ij,ij->i", point - wall_point[ww], wall_normal[ww])) / radius[p]
+        gap_q = np.where(is_wall, plane, gap_q)
+    elif is_wall.any():
+        raise MeasuredDataError(f"{folder}: contacts with walls need a walls table (walls.csv or walls.parquet)")
+    far_p, far_q = gap_p > tol, gap_q > tol
+    ct.fail(far_p, lambda r: f"contact point is {gap_p[r]:.3g} radii from the surface of particle {pid[p[r]]} "
+                             f"(tolerance {tol:g}; [validation] contact_point_tolerance)")
+    ct.fail(far_q, lambda r: (f"contact point is {gap_q[r]:.3g} radii (of particle {pid[p[r]]}) from the plane of "
+                              f"wall {wall_name[w[r]]!r}" if is_wall[r] else
+                              f"contact point is {gap_q[r]:.3g} radii from the surface of particle {pid[q[r]]}")
+                             + f" (tolerance {tol:g}; [validation] contact_point_tolerance)")
+
+    # normals: into p(a)
+    if "nx" in ct.frame:
+        normal = np.column_stack([ct.numbers(c) for c in ("nx", "ny", "nz")])
+        length = np.linalg.norm(normal, axis=1)
+        ct.fail(length < 1e-9, "zero-length normal (nx, ny, nz)")
+        normal = normal / length[:, None]
+        normal[swapped] *= -1  # given into body1 = the wall; we store it into the particle
+    else:
+        d = centre[p] - centre[qq]
+        normal = d / np.linalg.norm(d, axis=1, keepdims=True).clip(1e-300)
+        if is_wall.any():
+            normal[is_wall] = wall_normal[w[is_wall]]
+        ct.fail(~is_wall & (np.linalg.norm(centre[p] - centre[qq], axis=1) == 0),
+                "the two particles have the same centre, so the normal is undefined")
+    towards = np.where(is_wall[:, None], centre[p] - point, centre[p] - centre[qq])
+    backwards = np.einsum("ij,ij->i", normal, towards) < 0
+    ct.fail(backwards & ~is_wall & ~swapped, "the normal points into body2; it must point into body1")
+    ct.fail(backwards & ~is_wall & swapped, "the normal points into body1 (a wall); it must point into body2")
+    ct.fail(backwards & is_wall, lambda r: f"the normal points away from particle {pid[p[r]]}, "
+                                           "into the wall; it must point into the particle")
+    if is_wall.any():
+        side = np.einsum("ij,ij->i", centre[p] - wall_point[w.clip(0)], wall_normal[w.clip(0)]) <= 0
+        ct.fail(side & is_wall, lambda r: f"particle {pid[p[r]]} is behind wall {wall_name[w[r]]!r}; "
+                                          "a wall's normal must point into the packing")
+
+    # friction
+    if "mu" in ct.frame:
+        mu = ct.numbers("mu")
+        ct.fail(mu < 0, "friction coefficient mu must be >= 0")
+    else:
+        if is_wall.any() and cfg.friction_pw is None:
+            raise MeasuredDataError(f"{cfg.path}: [material] friction_particle_wall is required: "
+                                    f"{ct.path} has {int(is_wall.sum())} wall contacts (or give a mu column)")
+        mu = np.where(is_wall, cfg.friction_pw if cfg.friction_pw is not None else 0.0, cfg.friction_pp)
+
+    materials = {"youngs_modulus_pa": cfg.youngs_modulus_pa, "friction_pp": cfg.friction_pp}
+    if cfg.friction_pw is not None:
+        materials["friction_pw"] = cfg.friction_pw
+    if cfg.poisson_ratio is not None:
+        materials["poisson_ratio"] = cfg.poisson_ratio
+    meta = {"name": cfg.name or folder.name, "materials": materials,
+            "measured": {"folder": str(folder), "length_unit": cfg.length_unit, "stress_unit": cfg.stress_unit,
+                         "stress_noise_sd_pa": list(cfg.stress_noise_sd_pa)}}
+    ds = Dataset(
+        particle_id=pid, centre_m=centre, radius_m=radius, volume_m3=volume, stress_pa=stress,
+        contact_p=p, contact_q=q, contact_wall=w, contact_point_m=point, contact_normal=normal,
+        contact_friction=mu, force_n=None, wall_name=wall_name, wall_normal=wall_normal,
+        wall_point_m=wall_point, meta=meta,
+    )
+    warnings += topology_warnings(ds, pt)
+    for text in warnings:
+        log.info("%s", text)
+    sources = {"particles": str(pt.path), "contacts": str(ct.path), "config": cfg.path}
+    if wall_path is not None:
+        sources["walls"] = str(wall_path)
+    return MeasuredData(ds, cfg, cid.to_numpy(str), folder, tuple(warnings), sources)
+
+
+def topology_warnings(ds: Dataset, pt: _Table | None = None) -> list[str]:
+    """Particles without any contact, and particle clusters not connected to the largest one."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    out = []
+    n = ds.n_particles
+    count = np.bincount(ds.contact_p, minlength=n) + np.bincount(ds.contact_q[ds.contact_q >= 0], minlength=n)
+    lonely = np.flatnonzero(count == 0)
+    if len(lonely):
+        ids = ", ".join(str(i) for i in ds.particle_id[lonely[:8]]) + (" ..." if len(lonely) > 8 else "")
+        out.append(f"{len(lonely)} particle(s) have no contact (ids {ids}); they take no part in the "
+                   "inference and their recovered stress is zero")
+    pair = ds.contact_q >= 0
+    graph = coo_matrix((np.ones(int(pair.sum())), (ds.contact_p[pair], ds.contact_q[pair])), shape=(n, n))
+    n_comp, label = connected_components(graph, directed=False)
+    sizes = np.bincount(label[count > 0], minlength=n_comp)
+    clusters = np.flatnonzero(sizes > 0)
+    if len(clusters) > 1:
+        order = clusters[np.argsort(-sizes[clusters])]
+        small = order[1:]
+        example = ds.particle_id[np.flatnonzero(label == small[0])[:5]]
+        out.append(f"the particle contacts form {len(clusters)} separate clusters (sizes "
+                   f"{', '.join(str(sizes[c]) for c in order[:6])}{' ...' if len(order) > 6 else ''}); "
+                   f"forces in the small ones (e.g. particles {', '.join(map(str, example))}) are held only "
+                   "by walls or are unconstrained by their neighbours")
+    return out
