@@ -40,7 +40,8 @@ def reference(problem):
 
 
 CONFIGS = {
-    "default(direct,faer,1thread)": dict(),
+    "default(direct,faer,1thread,step0.95)": dict(),
+    "direct,faer,1thread,step0.99": dict(max_step_fraction=0.99),
     "direct,faer,2threads": dict(max_threads=2),
     "direct,qdldl": dict(linear_solver="qdldl"),
     "aux,faer,1thread": dict(formulation="aux"),

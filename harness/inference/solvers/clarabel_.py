@@ -186,13 +186,15 @@ def solve(
     formulation: str = "direct",
     linear_solver: str = "faer",
     max_threads: int = 1,
+    max_step_fraction: float = 0.95,
     verbose: bool = False,
     **options,
 ) -> Solution:
     """Solve with Clarabel. ``tol`` sets tol_gap_abs/rel and tol_feas; ``linear_solver``
     is Clarabel's direct_solve_method ("qdldl", "faer", ...). Defaults measured fastest on
     591-648 particles (tests/benchmarks): "direct" formulation, faer on one thread (faer
-    on 2 threads was 3x slower, qdldl 1.5x). Other keyword ``options`` are set on
+    on 2 threads was 2-3x slower, qdldl 1.5x); a step fraction of 0.95 instead of Clarabel's
+    0.99 cut the iterations of noisy literal solves from 18-19 to 14-15. Other keyword ``options`` are set on
     clarabel.DefaultSettings by name."""
     import clarabel
 
@@ -206,6 +208,7 @@ def solve(
         settings.time_limit = time_limit
     settings.direct_solve_method = linear_solver
     settings.max_threads = max_threads
+    settings.max_step_fraction = max_step_fraction
     for key, value in options.items():
         if not hasattr(settings, key):
             raise ValueError(f"clarabel has no setting {key!r}")
