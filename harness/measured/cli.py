@@ -62,6 +62,10 @@ def register(subparsers) -> None:
     v.add_argument("--refit", action="store_true",
                    help="recompute the regression on A from the shipped grid (else use the cached fit)")
     v.add_argument("--out", type=Path, default=None, help="output folder (default results/measured_validation)")
+    v.add_argument("--sweep", metavar="DATASET", default=None,
+                   help="validate on one dataset with the noise scaled so that A spans 1e-3..1e2 "
+                        "(when the grid is not built)")
+    v.add_argument("--workers", type=int, default=None, help="processes (default: CPU count)")
     v.add_argument("--no-progress", action="store_true")
     v.set_defaults(func=run_validate)
 
@@ -131,6 +135,8 @@ def run_validate(args: argparse.Namespace) -> int:
     from .validation import run_validation
 
     table = run_validation(out=args.out, replicates=args.replicates, refit=args.refit,
-                           progress=not args.no_progress)
-    print(table.to_string(index=False, float_format=lambda v: f"{v:.3g}"))
+                           progress=not args.no_progress, sweep_dataset=args.sweep, workers=args.workers)
+    cols = [c for c in ("dataset", "A", "f_e_true", "f_e_reg_loo", "f_e_mc", "theta_e_true", "theta_e_reg_loo",
+                        "theta_e_mc", "coverage_2rmse") if c in table]
+    print(table[cols].to_string(index=False, float_format=lambda v: f"{v:.3g}"))
     return 0

@@ -141,17 +141,17 @@ def config_toml(cfg: MeasuredConfig) -> str:
         lines.append(f"description = {_toml_str(cfg.description)}")
     lines += ["", "[units]", f'length = "{cfg.length_unit}"   # of x y z, radius (volume: its cube)',
               f'stress = "{cfg.stress_unit}"   # of s11 ... s12 and of the numbers below', "",
-              "[material]", f"youngs_modulus = {e!r}"]
+              "[material]", f"youngs_modulus = {float(e)!r}"]
     if cfg.poisson_ratio is not None:
-        lines.append(f"poisson_ratio = {cfg.poisson_ratio!r}")
-    lines.append(f"friction_particle_particle = {cfg.friction_pp!r}")
+        lines.append(f"poisson_ratio = {float(cfg.poisson_ratio)!r}")
+    lines.append(f"friction_particle_particle = {float(cfg.friction_pp)!r}")
     if cfg.friction_pw is not None:
-        lines.append(f"friction_particle_wall = {cfg.friction_pw!r}")
+        lines.append(f"friction_particle_wall = {float(cfg.friction_pw)!r}")
     lines += ["", "[noise]   # stress-measurement sd = E x strain sd (spec section 8)",
-              f"strain_sd_diagonal = {cfg.stress_noise_sd_pa[0] / cfg.youngs_modulus_pa!r}",
-              f"strain_sd_off_diagonal = {cfg.stress_noise_sd_pa[1] / cfg.youngs_modulus_pa!r}"]
+              f"strain_sd_diagonal = {float(cfg.stress_noise_sd_pa[0] / cfg.youngs_modulus_pa)!r}",
+              f"strain_sd_off_diagonal = {float(cfg.stress_noise_sd_pa[1] / cfg.youngs_modulus_pa)!r}"]
     if cfg.contact_point_tolerance != DEFAULT_POINT_TOLERANCE:
-        lines += ["", "[validation]", f"contact_point_tolerance = {cfg.contact_point_tolerance!r}"]
+        lines += ["", "[validation]", f"contact_point_tolerance = {float(cfg.contact_point_tolerance)!r}"]
     if cfg.inference:
         lines += ["", "[inference]"] + [f"{k} = {_toml_value(v)}" for k, v in cfg.inference.items()]
     return "\n".join(lines).lstrip("\n") + "\n"

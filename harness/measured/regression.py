@@ -114,11 +114,12 @@ def grid_names(root: Path) -> list[str]:
 
 
 def regression_points(paths: Sequence[Path], settings=None, seed: int = FIT_SEED,
-                      replicates: int = FIT_REPLICATES,
-                      progress: Callable[[int], None] | None = None) -> pd.DataFrame:
+                      replicates: int = FIT_REPLICATES, k_offset: int = 0,
+                      progress: Callable[[int], None] | None = None,
+                      noise_scales: Sequence[float] | None = None) -> pd.DataFrame:
     """Noisy inference on each ground-truth dataset: one row per (dataset, replicate)
     with A (from the noisy stresses), f_e and theta_e_deg. Noise: add_stress_noise x 1
-    drawn from default_rng([seed, k, replicate]) for dataset k."""
+    (or x noise_scales[k]) drawn from default_rng([seed, k_offset + k, replicate]) for dataset k."""
     from ..dataset import Dataset
     from ..inference import InferenceSettings, infer
     from ..perturbations import NOISE_DIAGONAL, add_stress_noise
@@ -128,13 +129,15 @@ def regression_points(paths: Sequence[Path], settings=None, seed: int = FIT_SEED
     rows = []
     for k, path in enumerate(paths):
         exact = Dataset.load(path)
+        scale = 1.0 if noise_scales is None else float(noise_scales[k])
         for rep in range(replicates):
-            noisy = add_stress_noise(exact, 1.0, np.random.default_rng([seed, k, rep]))
+            noisy = add_stress_noise(exact, scale, np.random.default_rng([seed, k_offset + k, rep]))
             res = infer(noisy, settings, truth=exact, require_optimal=False)
             ok = res.solution.status == "optimal"
             fe = res.force_errors["all"]
             rows.append({"dataset": path.name, "replicate": rep, "ok": ok, "status": res.solution.status,
-                         "A": stress_amplitude(noisy, NOISE_DIAGONAL * exact.youngs_modulus_pa),
+                         "noise_scale": scale,
+                         "A": stress_amplitude(noisy, scale * NOISE_DIAGONAL * exact.youngs_modulus_pa),
                          "f_e": fe.f_e, "theta_e_deg": fe.theta_e,
                          "f_e_strong": res.force_errors["above_mean"].f_e,
                          "theta_e_strong_deg": res.force_errors["above_mean"].theta_e,

@@ -1,0 +1,275 @@
+"""Validation of the measured-data error estimates on DEM ground truth (results/measured_validation/).
+
+For each shipped E x P grid dataset: add stress noise (seeded, a seed not used by the
+regression's fit), export it as a measured-data folder (forces removed), read it back,
+run the infer-measured workflow, and compare its estimates of f_e and theta_e (regression
+on A, in-sample and leave-one-dataset-out; Monte-Carlo) with the true errors against the
+DEM forces. Also checks the per-contact Monte-Carlo spread: the fraction of contacts whose
+true magnitude error is within 2 x the Monte-Carlo rms error.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import tempfile
+import time
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from ..errors import UserError
+from .regression import (OWN_FIT, OWN_POINTS, REPO, RegressionFit, fit_from_points, grid_names,
+                         load_regression, regression_points, write_own_fit)
+
+log = logging.getLogger(__name__)
+
+OUT = REPO / "results" / "measured_validation"
+SHIPPED = REPO / "datasets"
+#: seed of the validation noise (the regression's fit uses FIT_SEED = 2022)
+VALIDATION_SEED = 7
+
+
+def _meta(path: Path) -> dict[str, Any]:
+    meta = json.loads((path / "dataset.json").read_text())
+    return {"geometry": meta["loading"]["geometry"], "pressure_pa": meta["loading"]["pressure_pa"],
+            "youngs_modulus_pa": meta["materials"]["youngs_modulus_pa"]}
+
+
+def validate_one(path: Path, k: int, replicates: int, fit: RegressionFit | None,
+                 noise_scale: float = 1.0) -> dict[str, Any]:
+    """One dataset (stress noise x noise_scale) through the measured workflow; true and estimated errors."""
+    from ..dataset import Dataset
+    from ..metrics import force_errors_by_class, magnitude_errors
+    from ..perturbations import NOISE_DIAGONAL, NOISE_OFF_DIAGONAL, add_stress_noise
+    from .export import export_measured
+    from .reader import read_measured
+    from .workflow import run_measured
+
+    t0 = time.perf_counter()
+    exact = Dataset.load(path)
+    noisy = add_stress_noise(exact, noise_scale, np.random.default_rng([VALIDATION_SEED, k]))
+    fraction = (noise_scale * NOISE_DIAGONAL, noise_scale * NOISE_OFF_DIAGONAL)
+    with tempfile.TemporaryDirectory() as tmp:
+        data = read_measured(export_measured(noisy, Path(tmp) / path.name, noise_fraction=fraction))
+    res = run_measured(data, replicates=replicates, seed=k, regression=fit)
+    true = force_errors_by_class(res.forces_n, exact.force_n, exact.contact_normal)
+    mc = res.montecarlo
+    row: dict[str, Any] = {"dataset": path.name, **_meta(path), "noise_scale": noise_scale,
+                           "n_contacts": exact.n_contacts, "A": res.A}
+    for cls, tag in (("all", ""), ("above_mean", "_strong"), ("above_2mean", "_strong2")):
+        row[f"f_e_true{tag}"] = true[cls].f_e
+        row[f"theta_e_true{tag}"] = true[cls].theta_e
+        row[f"f_e_mc{tag}"] = mc.per_class[cls]["f_e"]
+        row[f"theta_e_mc{tag}"] = mc.per_class[cls]["theta_e_deg"]
+    row["f_e_mc_sd"] = mc.per_class["all"]["f_e_sd"]
+    row["theta_e_mc_sd"] = mc.per_class["all"]["theta_e_deg_sd"]
+    if fit is not None:
+        row["f_e_reg"] = float(fit.f_e(res.A))
+        row["theta_e_reg"] = float(fit.theta_e_deg(res.A))
+    err = np.abs(magnitude_errors(res.forces_n, exact.force_n))
+    row["coverage_2rmse"] = float(np.mean(err <= 2 * mc.magnitude_rmse_n))
+    row["mc_failed"] = mc.n_failed
+    row["seconds"] = time.perf_counter() - t0
+    return row
+
+
+def _pool_map(fn, jobs: list[tuple], workers: int, progress: bool, desc: str) -> list:
+    from tqdm import tqdm
+
+    out = [None] * len(jobs)
+    bar = tqdm(total=len(jobs), desc=desc, disable=not progress)
+    if workers <= 1:
+        for i, job in enumerate(jobs):
+            out[i] = fn(*job)
+            bar.update(1)
+    else:
+        with ProcessPoolExecutor(max_workers=workers) as pool:
+            futures = {pool.submit(fn, *job): i for i, job in enumerate(jobs)}
+            for fut in as_completed(futures):
+                out[futures[fut]] = fut.result()
+                bar.update(1)
+    bar.close()
+    return out
+
+
+def _points_one(path: Path, k: int, noise_scale: float = 1.0) -> pd.DataFrame:
+    # same draws as regression_points over the full list: default_rng([seed, k, rep])
+    from .regression import FIT_REPLICATES, FIT_SEED
+
+    return regression_points([path], seed=FIT_SEED, replicates=FIT_REPLICATES, k_offset=k,
+                             noise_scales=[noise_scale])
+
+
+def run_validation(out: Path | None = None, replicates: int = 8, refit: bool = False, progress: bool = True,
+                   root: Path = SHIPPED, workers: int | None = None,
+                   sweep_dataset: str | Path | None = None, n_sweep: int = 12) -> pd.DataFrame:
+    """Regenerate results/measured_validation/ and return its table.
+
+    Grid mode (default): every shipped E x P dataset at the spec's noise level; the
+    regression is the cached own fit (made first when missing or ``refit``) or Fig. 17's.
+    Sweep mode (``sweep_dataset``): one DEM dataset with the noise scaled so that A spans
+    1e-3 .. 1e2 in ``n_sweep`` steps, for when the grid is not built; its regression is
+    fitted on the same packing (other seeds), so only the Monte-Carlo column is a fair test."""
+    import os
+
+    from ..dataset_cli import resolve_dataset
+
+    out = Path(out) if out is not None else OUT
+    t0 = time.perf_counter()
+    if sweep_dataset is None:
+        names = grid_names(root)
+        if not names:
+            raise UserError(f"{root}: none of the E x P grid datasets is present (`harness dataset build` makes "
+                            "them; --sweep DATASET validates on one dataset meanwhile)")
+        paths, scales = [root / n for n in names], [1.0] * len(names)
+        mode = "grid"
+    else:
+        from ..dataset import Dataset
+        from ..perturbations import NOISE_DIAGONAL
+        from .estimate import stress_amplitude
+
+        path = resolve_dataset(str(sweep_dataset))
+        exact = Dataset.load(path)
+        a0 = stress_amplitude(exact, NOISE_DIAGONAL * exact.youngs_modulus_pa)
+        scales = list(np.geomspace(1e-3, 1e2, n_sweep) / a0)
+        paths, names, mode = [path] * n_sweep, [path.name] * n_sweep, "sweep"
+    workers = workers or min(len(paths), os.cpu_count() or 1)
+    jobs = [(p, k, sc) for k, (p, sc) in enumerate(zip(paths, scales))]
+    if mode == "grid":
+        if refit or not OWN_FIT.is_file():
+            points = pd.concat(_pool_map(_points_one, jobs, workers, progress, "regression fit"), ignore_index=True)
+            write_own_fit(points)
+        fit = load_regression()
+        points = pd.read_csv(OWN_POINTS) if OWN_POINTS.is_file() else None
+        key = "dataset"
+    else:
+        points = pd.concat(_pool_map(_points_one, jobs, workers, progress, "regression fit"), ignore_index=True)
+        points["case"] = np.repeat(np.arange(len(jobs)), len(points) // len(jobs))
+        fit = fit_from_points(points[points["ok"]], f"{path.name} noise sweep (provisional, same packing)")
+        key = "case"
+    fit_seconds = time.perf_counter() - t0
+    rows = _pool_map(validate_one, [(p, k, replicates, fit, sc) for p, k, sc in jobs], workers, progress,
+                     "validation")
+    table = pd.DataFrame(rows)
+    table["case"] = np.arange(len(table))
+    if points is not None and fit is not None:  # leave-one-out regression: the fit never saw this case
+        loo_f, loo_t = [], []
+        for _, r in table.iterrows():
+            rest = points[(points[key] != r[key]) & points["ok"]]
+            f = fit_from_points(rest, "leave-one-out")
+            loo_f.append(float(f.f_e(r["A"])))
+            loo_t.append(float(f.theta_e_deg(r["A"])))
+        table["f_e_reg_loo"], table["theta_e_reg_loo"] = loo_f, loo_t
+    table = table.sort_values("A").reset_index(drop=True)
+    out.mkdir(parents=True, exist_ok=True)
+    stem = "validation" if mode == "grid" else f"sweep_{path.name}"
+    table.to_csv(out / f"{stem}.csv", index=False)
+    head = (f"# Measured-data error estimates vs true errors ({mode} mode: "
+            + ("shipped E x P grid, stress noise x 1" if mode == "grid" else
+               f"{path.name}, stress noise scaled to span A") + ")\n\n"
+            f"Regression: {fit.source if fit else 'none'}; Monte-Carlo: {replicates} replicates per case.\n\n")
+    (out / f"{stem}.md").write_text(head + table_markdown(table))
+    plot_validation(table, fit, out / f"{stem}.png")
+    if mode == "sweep":
+        points.to_csv(out / f"{stem}_regression_points.csv", index=False)
+    from ..provenance import provenance
+
+    prov = {**provenance(), "mode": mode, "replicates": replicates, "validation_seed": VALIDATION_SEED,
+            "datasets": sorted(set(names)), "noise_scales": scales, "regression": fit.to_dict() if fit else None,
+            "workers": workers, "fit_seconds": fit_seconds, "total_seconds": time.perf_counter() - t0,
+            "command": "harness measured-validate" + (" --refit" if refit else "")
+            + (f" --sweep {sweep_dataset}" if mode == "sweep" else "") + f" --replicates {replicates}"}
+    (out / f"{stem}_provenance.json").write_text(json.dumps(prov, indent=2, default=str) + "\n")
+    return table
+
+
+def _ratio(est, true):
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.asarray(est, float) / np.asarray(true, float)
+
+
+def table_markdown(t: pd.DataFrame) -> str:
+    cols = ["dataset", "A", "f_e_true", "f_e_reg", "f_e_reg_loo", "f_e_mc", "theta_e_true", "theta_e_reg",
+            "theta_e_reg_loo", "theta_e_mc", "f_e_true_strong", "f_e_mc_strong", "theta_e_true_strong",
+            "theta_e_mc_strong", "coverage_2rmse"]
+    cols = [c for c in cols if c in t]
+    lines = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
+    for _, r in t.iterrows():
+        lines.append("| " + " | ".join(str(r[c]) if c == "dataset" else f"{r[c]:.3g}" for c in cols) + " |")
+    lines += ["", "f_e: fraction of the mean true force; theta_e: degrees. `_reg`: regression on A (in-sample "
+              "fit); `_reg_loo`: the same fit without this dataset's points; `_mc`: Monte-Carlo; `_strong`: "
+              "contacts with |f| > <|f|> (true forces for `_true`, inferred forces for `_mc`). coverage_2rmse: "
+              "fraction of contacts whose true magnitude error is within 2 x the Monte-Carlo rms error.", ""]
+    lines += summary_lines(t)
+    return "\n".join(lines) + "\n"
+
+
+def summary_lines(t: pd.DataFrame) -> list[str]:
+    """Median |estimate/true - 1| per estimate, in A bands."""
+    bands = [(0, 0.1), (0.1, 1), (1, 10), (10, np.inf)]
+    est = [c for c in ("f_e_reg", "f_e_reg_loo", "f_e_mc", "theta_e_reg", "theta_e_reg_loo", "theta_e_mc",
+                       "f_e_mc_strong", "theta_e_mc_strong") if c in t]
+    head = ["A band", "n"] + [f"{c}/true" for c in est]
+    lines = ["Median and worst ratio estimate / true, by band of A:", "",
+             "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for lo, hi in bands:
+        s = t[(t["A"] >= lo) & (t["A"] < hi)]
+        if s.empty:
+            continue
+        cells = [f"[{lo:g}, {hi:g})", str(len(s))]
+        for c in est:
+            truth = s[c.replace("_reg_loo", "_true").replace("_reg", "_true").replace("_mc", "_true")]
+            r = _ratio(s[c], truth)
+            worst = r[np.nanargmax(np.abs(np.log(r)))] if np.isfinite(r).any() else np.nan
+            cells.append(f"{np.nanmedian(r):.2f} ({worst:.2f})")
+        lines.append("| " + " | ".join(cells) + " |")
+    return lines + [""]
+
+
+def plot_validation(t: pd.DataFrame, fit: RegressionFit | None, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(2, 2, figsize=(9.6, 7.0))
+    grid = np.geomspace(t["A"].min() * 0.7, t["A"].max() * 1.4, 200)
+    for col, (q, unit) in enumerate((("f_e", ""), ("theta_e", " (deg)"))):
+        ax, rx = axes[0, col], axes[1, col]
+        for geom, marker in (("uniaxial", "o"), ("triaxial", "s")):
+            s = t[t["geometry"] == geom]
+            ax.scatter(s["A"], s[f"{q}_true"], marker=marker, c="k", s=22, label=f"true ({geom})")
+            ax.scatter(s["A"], s[f"{q}_mc"], marker=marker, facecolors="none", edgecolors="C1", s=40,
+                       label=f"Monte-Carlo ({geom})")
+            if f"{q}_reg_loo" in s:
+                ax.scatter(s["A"], s[f"{q}_reg_loo"], marker="x", c="C0", s=22,
+                           label="regression, leave-one-out" if geom == "uniaxial" else None)
+            rx.scatter(s["A"], _ratio(s[f"{q}_mc"], s[f"{q}_true"]), marker=marker, facecolors="none",
+                       edgecolors="C1", s=40, label=f"Monte-Carlo ({geom})")
+            if f"{q}_reg_loo" in s:
+                rx.scatter(s["A"], _ratio(s[f"{q}_reg_loo"], s[f"{q}_true"]), marker="x", c="C0", s=22,
+                           label="regression (LOO)" if geom == "uniaxial" else None)
+        if fit is not None:
+            ax.plot(grid, fit.f_e(grid) if q == "f_e" else fit.theta_e_deg(grid), "C0-", lw=1,
+                    label="regression fit")
+        ax.set_xscale("log")
+        if q == "f_e":
+            ax.set_yscale("log")
+        ax.set_ylabel(("$f_e$" if q == "f_e" else r"$\theta_e$") + unit)
+        rx.axhline(1, color="k", lw=0.8)
+        rx.axhspan(0.8, 1.25, color="0.9", zorder=0)
+        rx.set_xscale("log")
+        rx.set_yscale("log")
+        rx.set_ylabel(("$f_e$" if q == "f_e" else r"$\theta_e$") + " estimate / true")
+        for a in (ax, rx):
+            a.set_xlabel(r"$A = \Sigma / |\langle \mathrm{tr}\,\sigma \rangle|$")
+    axes[0, 0].legend(fontsize=7)
+    axes[1, 0].legend(fontsize=7)
+    fig.suptitle("Error estimates without ground truth vs true errors (DEM E x P grid, stress noise)", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=130)
+    plt.close(fig)
