@@ -5,6 +5,15 @@ import pytest
 
 def pytest_addoption(parser):
     parser.addoption("--run-slow", action="store_true", help="also run the long DEM tests")
+    parser.addoption("--benchmarks", action="store_true",
+                     help="collect tests/benchmarks (timed with --benchmark-enable)")
+
+
+def pytest_ignore_collect(collection_path, config):
+    # the benchmarks time CVXPY and Clarabel set-ups for minutes: opt-in
+    if "benchmarks" in collection_path.parts and not config.getoption("--benchmarks"):
+        return True
+    return None
 
 
 def pytest_collection_modifyitems(config, items):
