@@ -67,7 +67,7 @@ class _Table:
         ident = ""
         if self.ids is not None:
             key = "name" if self.path.stem == "walls" else "id"
-            ident = f" ({self.path.stem[:-1]} {key} {self.ids.iloc[row]!r})"
+            ident = f" ({self.path.stem[:-1]} {key} {_show(self.ids.iloc[row])})"
         return f"{self.path}, {place}{ident}"
 
     def fail(self, rows: np.ndarray, message: str) -> None:
@@ -104,12 +104,19 @@ class _Table:
             bad = np.isnan(parsed) & ~blank
             self.fail(bad, lambda r: f"column {column!r}: {txt.iloc[r]!r} is not a number")
             values = parsed
-        self.fail(np.isinf(values), lambda r: f"column {column!r}: infinite value {values[r]}")
+        self.fail(np.isinf(values), lambda r: f"column {column!r}: infinite value {_show(values[r])}")
         if not allow_blank:
             what = ("blank" if self.csv else "missing") + " or NaN"
             self.fail(np.isnan(values), f"column {column!r}: {what} value (only the stress columns "
                                         "s11 ... s12 may be blank, for a missing stress)")
         return values
+
+
+def _show(value) -> str:
+    """A value for a message: numbers plain, text quoted (no numpy reprs)."""
+    if isinstance(value, np.generic):
+        value = value.item()
+    return repr(value) if isinstance(value, str) else str(value)
 
 
 def find_table(folder: Path, name: str, required: bool = True) -> Path | None:
@@ -170,7 +177,7 @@ def _unique_ids(table: _Table, values: pd.Series, what: str) -> None:
         r = int(np.flatnonzero(dup)[0])
         first = int(np.flatnonzero((values == values.iloc[r]).to_numpy())[0])
         place = f"line {first + 2}" if table.csv else f"row {first + 1}"
-        table.fail(dup, f"duplicate {what} {values.iloc[r]!r} (first at {place})")
+        table.fail(dup, f"duplicate {what} {_show(values.iloc[r])} (first at {place})")
 
 
 def read_measured(folder: str | Path) -> MeasuredData:
@@ -186,7 +193,7 @@ def read_measured(folder: str | Path) -> MeasuredData:
     # ---- particles
     pt = read_table(find_table(folder, "particles"), "particles")
     pid = pt.numbers("id")
-    pt.fail(pid != np.round(pid), lambda r: f"particle id {pid[r]!r} is not an integer")
+    pt.fail(pid != np.round(pid), lambda r: f"particle id {_show(pid[r])} is not an integer")
     pid = pid.astype(np.int64)
     pt.ids = pd.Series(pid)
     _unique_ids(pt, pt.ids, "particle id")
@@ -240,15 +247,14 @@ def read_measured(folder: str | Path) -> MeasuredData:
     body_index, body_wall = [], []
     for col in ("body1", "body2"):
         txt = ct.text(col)
-        part = txt.map(index_of).to_numpy()
-        wall = txt.map(wall_of).to_numpy()
+        part = txt.map(index_of).to_numpy(float, copy=True)
+        wall = txt.map(wall_of).to_numpy(float, copy=True)
         # "12.0" written by a spreadsheet is particle 12
-        retry = np.isnan(part.astype(float)) & np.isnan(wall.astype(float))
+        retry = np.isnan(part) & np.isnan(wall)
         if retry.any():
             alt = pd.to_numeric(txt[retry], errors="coerce")
             alt = alt.where(alt == alt.round()).map(lambda v: "" if np.isnan(v) else str(int(v)))
-            part[retry] = alt.map(index_of).to_numpy()
-        part, wall = part.astype(float), wall.astype(float)
+            part[retry] = alt.map(index_of).to_numpy(float)
         unknown = np.isnan(part) & np.isnan(wall)
 
         def message(r, col=col, txt=txt):

@@ -1,0 +1,138 @@
+"""Measured-data workflow: export/read round trip, the example end to end, the estimates."""
+
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from harness.cli import main
+from harness.dem.assemble import assemble_stage
+from harness.dem.config import DemConfig
+from harness.inference import InferenceSettings, infer
+from harness.measured import export_measured, read_measured
+from harness.measured.estimate import monte_carlo, stress_amplitude
+from harness.measured.regression import fit_from_points
+from harness.measured.workflow import run_measured
+from harness.perturbations import add_stress_noise, drop_stresses
+
+from .datafiles import SMALL_CONFIG, SMALL_STAGE, SMALL_WALL_POSITIONS
+
+EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "measured_example"
+
+
+@pytest.fixture(scope="module")
+def small():
+    return assemble_stage(SMALL_STAGE, DemConfig(**SMALL_CONFIG), SMALL_WALL_POSITIONS,
+                          {"name": "small", "loading": {"geometry": "uniaxial", "pressure_pa": 1e5},
+                           "materials": {"youngs_modulus_pa": 1e9, "friction_pp": 0.4, "friction_pw": 0.0}})
+
+
+@pytest.fixture(scope="module")
+def noisy(small):
+    ds = add_stress_noise(small, 1.0, np.random.default_rng(3))
+    return drop_stresses(ds, 0.2, np.random.default_rng(4))
+
+
+@pytest.mark.parametrize("fmt,length,stress", [("csv", "m", "Pa"), ("parquet", "um", "kPa"), ("csv", "mm", "MPa")])
+def test_round_trip_same_inference(tmp_path, noisy, fmt, length, stress):
+    folder = export_measured(noisy, tmp_path / "m", fmt=fmt, length_unit=length, stress_unit=stress)
+    assert not (folder / "contacts.csv").is_file() or "fx" not in (folder / "contacts.csv").read_text().split("\n")[0]
+    back = read_measured(folder).dataset
+    assert back.force_n is None
+    for f in ("particle_id", "contact_p", "contact_q", "contact_wall"):
+        np.testing.assert_array_equal(getattr(back, f), getattr(noisy, f), err_msg=f)
+    for f in ("centre_m", "radius_m", "volume_m3", "stress_pa", "contact_point_m", "contact_normal",
+              "contact_friction", "wall_normal", "wall_point_m"):
+        np.testing.assert_allclose(getattr(back, f), getattr(noisy, f), rtol=1e-12, atol=0, err_msg=f)
+    assert back.youngs_modulus_pa == pytest.approx(noisy.youngs_modulus_pa, rel=1e-12)
+    a = infer(noisy).forces_n
+    b = infer(back).forces_n
+    scale = np.linalg.norm(a, axis=1).mean()
+    np.testing.assert_allclose(b, a, rtol=0, atol=1e-7 * scale)
+
+
+def test_round_trip_per_contact_friction(tmp_path, small):
+    ds = small.replace(contact_friction=np.where(small.is_wall_contact, 0.0, 0.4 + 0.01 * (small.contact_p % 3)))
+    back = read_measured(export_measured(ds, tmp_path / "m")).dataset
+    np.testing.assert_array_equal(back.contact_friction, ds.contact_friction)
+
+
+def test_export_cli(tmp_path, small, capsys):
+    src = small.save(tmp_path / "ds")
+    assert main(["export-measured", str(src), str(tmp_path / "m"), "--stress-noise", "1",
+                 "--missing-stresses", "0.25", "--seed", "5", "--length-unit", "mm"]) == 0
+    md = read_measured(tmp_path / "m")
+    assert md.n_missing_stresses == 20 and md.config.length_unit == "mm"
+
+
+def test_A_and_montecarlo_are_seeded(small):
+    assert stress_amplitude(small, 1e5) == pytest.approx(1e5 / abs(small.stress_pa[:, :3].sum(1).mean()))
+    f = infer(add_stress_noise(small, 1.0, np.random.default_rng(0))).forces_n
+    settings = InferenceSettings()
+    a = monte_carlo(small, f, (1e5, 5e4), settings, replicates=3, seed=11)
+    b = monte_carlo(small, f, (1e5, 5e4), settings, replicates=3, seed=11)
+    np.testing.assert_array_equal(a.magnitude_sd_n, b.magnitude_sd_n)
+    assert a.per_class["all"]["f_e"] == b.per_class["all"]["f_e"] > 0
+    assert a.per_class["above_2mean"]["n_contacts"] < a.per_class["above_mean"]["n_contacts"] < small.n_contacts
+    assert a.magnitude_sd_n.shape == (small.n_contacts,) and np.all(a.direction_sd_deg >= 0)
+
+
+def test_montecarlo_without_noise_is_exact(small):
+    # zero synthetic noise: re-inference recovers the (balanced) forces it was given
+    mc = monte_carlo(small, small.force_n, (1e-6, 1e-6), InferenceSettings(), replicates=2, seed=0)
+    assert mc.per_class["all"]["f_e"] < 1e-5
+
+
+def test_regression_fit_recovers_coefficients():
+    A = np.geomspace(1e-3, 50, 30)
+    pts = pd.DataFrame({"A": A, "f_e": 0.9 * A, "theta_e_deg": 40 - 35 / (A + 0.8)})
+    fit = fit_from_points(pts, "synthetic")
+    assert fit.a == pytest.approx(0.9, rel=1e-6)
+    assert (fit.b, fit.c, fit.d) == pytest.approx((40, 35, 0.8), rel=1e-4)
+    assert fit.theta_e_deg(1.0) == pytest.approx(40 - 35 / 1.8, rel=1e-4)
+
+
+def test_example_end_to_end(tmp_path, capsys):
+    t0 = time.perf_counter()
+    out = tmp_path / "out"
+    assert main(["infer-measured", str(EXAMPLE), "--replicates", "3", "--seed", "1", "--out", str(out), "--json",
+                 "--no-progress"]) == 0
+    assert time.perf_counter() - t0 < 60
+    report = json.loads(capsys.readouterr().out)
+    for key in ("A", "f_e_regression", "theta_e_regression", "f_e_montecarlo", "theta_e_montecarlo",
+                "n_particles", "n_contacts", "n_missing_stresses"):
+        assert key in report
+    assert report["n_particles"] == 80 and report["n_contacts"] == 240 and report["n_missing_stresses"] == 8
+    assert 0.1 < report["A"] < 0.5 and 0 < report["f_e_montecarlo"] < 1
+    for name in ("forces.csv", "stresses.csv", "force_network.vtk", "estimate.json", "report.md",
+                 "force_network.png", "uncertainty_by_class.png"):
+        assert (out / name).is_file(), name
+    forces = pd.read_csv(out / "forces.csv")
+    assert len(forces) == 240 and {"fx", "magnitude", "magnitude_sd", "direction_sd_deg"} <= set(forces.columns)
+    stresses = pd.read_csv(out / "stresses.csv")
+    assert stresses["stress_missing"].sum() == 8
+    assert stresses.loc[stresses["stress_missing"], "s33"].notna().all()  # recovered where missing
+    vtk = (out / "force_network.vtk").read_text().splitlines()
+    assert vtk[0] == "# vtk DataFile Version 3.0" and "DATASET POLYDATA" in vtk
+    n_wall = (forces["other"].astype(str).str.match(r"^[a-z]")).sum()
+    assert f"POINTS {80 + n_wall} double" in vtk and "LINES 240 720" in vtk and "CELL_DATA 240" in vtk
+    assert "![Inferred force network](force_network.png)" in (out / "report.md").read_text()
+
+
+def test_recovered_stresses_match_K_st_f(noisy):
+    md_like = noisy.replace(force_n=None)
+    from harness.measured.reader import MeasuredData
+    from harness.measured.config import config_from_dict
+
+    cfg = config_from_dict({"units": {"length": "m", "stress": "Pa"},
+                            "material": {"youngs_modulus": 1e9, "friction_particle_particle": 0.4,
+                                         "friction_particle_wall": 0.0}}, "inline")
+    res = run_measured(MeasuredData(md_like, cfg, np.arange(noisy.n_contacts).astype(str), Path(".")),
+                       replicates=0, regression=None)
+    from harness.operators import stresses_from_forces
+
+    np.testing.assert_allclose(res.inference.stress_pa, stresses_from_forces(noisy, res.forces_n))
+    assert res.summary()["f_e_montecarlo"] is None and res.A > 0
