@@ -64,7 +64,7 @@ def register(subparsers) -> None:
     v.add_argument("--out", type=Path, default=None, help="output folder (default results/measured_validation)")
     v.add_argument("--sweep", metavar="DATASET", default=None,
                    help="validate on one dataset with the noise scaled so that A spans 1e-3..1e2 "
-                        "(when the grid is not built)")
+                        "(when the grid is not built); 'small80' is the 80-sphere packing of tests/data")
     v.add_argument("--workers", type=int, default=None, help="processes (default: CPU count)")
     v.add_argument("--no-progress", action="store_true")
     v.set_defaults(func=run_validate)

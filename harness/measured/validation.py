@@ -33,6 +33,25 @@ SHIPPED = REPO / "datasets"
 VALIDATION_SEED = 7
 
 
+#: --sweep name of the real 80-sphere LIGGGHTS packing kept in tests/data
+SMALL80 = "small80"
+
+
+def small_packing(out: Path) -> Path:
+    """The 80-sphere packing of tests/data as a dataset folder (out/small80), built from its dumps."""
+    from ..dem.assemble import assemble_stage
+    from ..dem.config import DemConfig
+
+    stage = REPO / "tests" / "data" / "small_uniaxial" / "stage0"
+    cfg = DemConfig(geometry="uniaxial", n_particles=80, box_edge_m=0.006, pressures_pa=(1e5,))
+    meta = {"name": SMALL80, "loading": {"geometry": "uniaxial", "pressure_pa": 1e5},
+            "materials": {"youngs_modulus_pa": cfg.youngs_modulus_pa, "poisson_ratio": cfg.poisson_ratio,
+                          "friction_pp": cfg.friction_pp, "friction_pw": cfg.friction_pw}}
+    # servo wall position at the dump, as in tests/datafiles.py
+    ds = assemble_stage(stage, cfg, {"zhi": 0.00246417804301872}, meta)
+    return ds.save(Path(tempfile.mkdtemp()) / SMALL80)
+
+
 def _meta(path: Path) -> dict[str, Any]:
     meta = json.loads((path / "dataset.json").read_text())
     return {"geometry": meta["loading"]["geometry"], "pressure_pa": meta["loading"]["pressure_pa"],
@@ -132,7 +151,7 @@ def run_validation(out: Path | None = None, replicates: int = 8, refit: bool = F
         from ..perturbations import NOISE_DIAGONAL
         from .estimate import stress_amplitude
 
-        path = resolve_dataset(str(sweep_dataset))
+        path = small_packing(out) if str(sweep_dataset) == SMALL80 else resolve_dataset(str(sweep_dataset))
         exact = Dataset.load(path)
         a0 = stress_amplitude(exact, NOISE_DIAGONAL * exact.youngs_modulus_pa)
         scales = list(np.geomspace(1e-3, 1e2, n_sweep) / a0)
@@ -173,7 +192,8 @@ def run_validation(out: Path | None = None, replicates: int = 8, refit: bool = F
                f"{path.name}, stress noise scaled to span A") + ")\n\n"
             f"Regression: {fit.source if fit else 'none'}; Monte-Carlo: {replicates} replicates per case.\n\n")
     (out / f"{stem}.md").write_text(head + table_markdown(table))
-    plot_validation(table, fit, out / f"{stem}.png")
+    plot_validation(table, fit, out / f"{stem}.png",
+                    "DEM E x P grid, stress noise" if mode == "grid" else f"{path.name}, noise scaled over A")
     if mode == "sweep":
         points.to_csv(out / f"{stem}_regression_points.csv", index=False)
     from ..provenance import provenance
@@ -230,7 +250,8 @@ def summary_lines(t: pd.DataFrame) -> list[str]:
     return lines + [""]
 
 
-def plot_validation(t: pd.DataFrame, fit: RegressionFit | None, path: Path) -> None:
+def plot_validation(t: pd.DataFrame, fit: RegressionFit | None, path: Path,
+                    title: str = "DEM E x P grid, stress noise") -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -242,17 +263,19 @@ def plot_validation(t: pd.DataFrame, fit: RegressionFit | None, path: Path) -> N
         ax, rx = axes[0, col], axes[1, col]
         for geom, marker in (("uniaxial", "o"), ("triaxial", "s")):
             s = t[t["geometry"] == geom]
+            if s.empty:
+                continue
             ax.scatter(s["A"], s[f"{q}_true"], marker=marker, c="k", s=22, label=f"true ({geom})")
             ax.scatter(s["A"], s[f"{q}_mc"], marker=marker, facecolors="none", edgecolors="C1", s=40,
                        label=f"Monte-Carlo ({geom})")
             if f"{q}_reg_loo" in s:
                 ax.scatter(s["A"], s[f"{q}_reg_loo"], marker="x", c="C0", s=22,
-                           label="regression, leave-one-out" if geom == "uniaxial" else None)
+                           label="regression, leave-one-out" if geom == t["geometry"].iloc[0] else None)
             rx.scatter(s["A"], _ratio(s[f"{q}_mc"], s[f"{q}_true"]), marker=marker, facecolors="none",
                        edgecolors="C1", s=40, label=f"Monte-Carlo ({geom})")
             if f"{q}_reg_loo" in s:
                 rx.scatter(s["A"], _ratio(s[f"{q}_reg_loo"], s[f"{q}_true"]), marker="x", c="C0", s=22,
-                           label="regression (LOO)" if geom == "uniaxial" else None)
+                           label="regression (LOO)" if geom == t["geometry"].iloc[0] else None)
         if fit is not None:
             ax.plot(grid, fit.f_e(grid) if q == "f_e" else fit.theta_e_deg(grid), "C0-", lw=1,
                     label="regression fit")
@@ -269,7 +292,7 @@ def plot_validation(t: pd.DataFrame, fit: RegressionFit | None, path: Path) -> N
             a.set_xlabel(r"$A = \Sigma / |\langle \mathrm{tr}\,\sigma \rangle|$")
     axes[0, 0].legend(fontsize=7)
     axes[1, 0].legend(fontsize=7)
-    fig.suptitle("Error estimates without ground truth vs true errors (DEM E x P grid, stress noise)", fontsize=10)
+    fig.suptitle(f"Error estimates without ground truth vs true errors ({title})", fontsize=10)
     fig.tight_layout()
     fig.savefig(path, dpi=130)
     plt.close(fig)
