@@ -136,3 +136,23 @@ def test_recovered_stresses_match_K_st_f(noisy):
 
     np.testing.assert_allclose(res.inference.stress_pa, stresses_from_forces(noisy, res.forces_n))
     assert res.summary()["f_e_montecarlo"] is None and res.A > 0
+
+
+def test_validation_grid_mode_on_a_tiny_grid(tmp_path, small):
+    # two stand-in grid members (the real 80-sphere packing, declared E differing, so A differs)
+    from harness.measured.validation import run_validation
+
+    root = tmp_path / "datasets"
+    for e_gpa in (1, 10):
+        meta = {**small.meta, "name": f"uniaxial_E{e_gpa}GPa_P0.1MPa",
+                "materials": {**small.meta["materials"], "youngs_modulus_pa": e_gpa * 1e9}}
+        small.replace(meta=meta).save(root / meta["name"])
+    out = tmp_path / "val"
+    table = run_validation(out=out, replicates=2, progress=False, root=root, workers=1,
+                           fit_path=out / "regression.json", points_path=out / "points.csv")
+    assert len(table) == 2 and table["A"].iloc[1] == pytest.approx(10 * table["A"].iloc[0], rel=0.2)
+    for col in ("f_e_true", "f_e_mc", "f_e_reg", "f_e_reg_loo", "theta_e_true", "theta_e_mc", "coverage_2rmse"):
+        assert table[col].notna().all(), col
+    for name in ("validation.csv", "validation.md", "validation.png", "validation_provenance.json",
+                 "regression.json", "points.csv"):
+        assert (out / name).is_file(), name

@@ -125,7 +125,8 @@ def _points_one(path: Path, k: int, noise_scale: float = 1.0) -> pd.DataFrame:
 
 def run_validation(out: Path | None = None, replicates: int = 8, refit: bool = False, progress: bool = True,
                    root: Path = SHIPPED, workers: int | None = None,
-                   sweep_dataset: str | Path | None = None, n_sweep: int = 12) -> pd.DataFrame:
+                   sweep_dataset: str | Path | None = None, n_sweep: int = 12,
+                   fit_path: Path = OWN_FIT, points_path: Path = OWN_POINTS) -> pd.DataFrame:
     """Regenerate results/measured_validation/ and return its table.
 
     Grid mode (default): every shipped E x P dataset at the spec's noise level; the
@@ -159,11 +160,14 @@ def run_validation(out: Path | None = None, replicates: int = 8, refit: bool = F
     workers = workers or min(len(paths), os.cpu_count() or 1)
     jobs = [(p, k, sc) for k, (p, sc) in enumerate(zip(paths, scales))]
     if mode == "grid":
-        if refit or not OWN_FIT.is_file():
+        if refit or not fit_path.is_file():
             points = pd.concat(_pool_map(_points_one, jobs, workers, progress, "regression fit"), ignore_index=True)
-            write_own_fit(points)
-        fit = load_regression()
-        points = pd.read_csv(OWN_POINTS) if OWN_POINTS.is_file() else None
+            write_own_fit(points, fit_path, points_path)
+        fit = load_regression("fig17") if fit_path == OWN_FIT else None
+        if fit is None:
+            d = json.loads(fit_path.read_text())
+            fit = RegressionFit(**{k: d[k] for k in RegressionFit.__dataclass_fields__ if k in d})
+        points = pd.read_csv(points_path) if points_path.is_file() else None
         key = "dataset"
     else:
         points = pd.concat(_pool_map(_points_one, jobs, workers, progress, "regression fit"), ignore_index=True)
