@@ -294,3 +294,15 @@ def test_cli_shows_message_without_traceback(folder, capsys):
     assert main(["infer-measured", str(folder), "--replicates", "0"]) == 2
     err = capsys.readouterr().err
     assert "harness infer-measured: error:" in err and "body2 = '9999'" in err and "Traceback" not in err
+
+
+def test_empty_contacts_table(folder):
+    (folder / "contacts.csv").write_text("id,body1,body2,x,y,z\n")
+    with pytest.raises(MeasuredDataError, match="contacts.csv: no contacts"):
+        read_measured(folder)
+
+
+def test_all_stresses_blank(folder):
+    edit(folder, "particles", lambda f: f.assign(s11=""))
+    with pytest.raises(MeasuredDataError, match="every particle's stress is blank"):
+        read_measured(folder)

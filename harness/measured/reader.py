@@ -194,6 +194,8 @@ def read_measured(folder: str | Path) -> MeasuredData:
     pt = read_table(find_table(folder, "particles"), "particles")
     pid = pt.numbers("id")
     pt.fail(pid != np.round(pid), lambda r: f"particle id {_show(pid[r])} is not an integer")
+    if not len(pid):
+        raise MeasuredDataError(f"{pt.path}: no particles (the table has only its header)")
     pid = pid.astype(np.int64)
     pt.ids = pd.Series(pid)
     _unique_ids(pt, pt.ids, "particle id")
@@ -215,6 +217,8 @@ def read_measured(folder: str | Path) -> MeasuredData:
         warnings.append(f"{pt.where(r)}: {n_blank[r]} of the 6 stress components are blank; the whole stress "
                         f"of this particle is treated as missing ({int(partial.sum())} such particle(s))")
         stress[partial] = np.nan
+    if np.isnan(stress).any(axis=1).all():
+        raise MeasuredDataError(f"{pt.path}: every particle's stress is blank; the inference needs stresses")
     index_of = pd.Series(np.arange(len(pid)), index=pid.astype(str))
 
     # ---- walls
@@ -240,6 +244,8 @@ def read_measured(folder: str | Path) -> MeasuredData:
     # ---- contacts
     ct = read_table(find_table(folder, "contacts"), "contacts")
     cid = ct.text("id")
+    if not len(cid):
+        raise MeasuredDataError(f"{ct.path}: no contacts (the table has only its header)")
     ct.ids = cid
     ct.fail((cid == "").to_numpy(), "blank contact id")
     _unique_ids(ct, cid, "contact id")
