@@ -249,7 +249,6 @@ def read_measured(folder: str | Path) -> MeasuredData:
     ct.ids = cid
     ct.fail((cid == "").to_numpy(), "blank contact id")
     _unique_ids(ct, cid, "contact id")
-    n_c = len(cid)
     body_index, body_wall = [], []
     for col in ("body1", "body2"):
         txt = ct.text(col)
