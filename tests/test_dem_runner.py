@@ -21,7 +21,9 @@ def test_deck_carries_every_parameter(tmp_path):
     assert "poissonsRatio peratomtype 0.25 0.25" in deck
     assert "coefficientFriction peratomtypepair 2 0.3 0.01 0.01 0.01" in deck
     assert "coefficientRestitution peratomtypepair 2 0.2 0.2 0.2 0.2" in deck
-    assert f"timestep        {cfg.timestep_s:.12e}" in deck
+    assert f"timestep        {cfg.timestep_s():.12e}" in deck
+    assert all(f"timestep {cfg.timestep_s(p):.12e}" in deck for p in cfg.pressures_pa)
+    assert cfg.timestep_s(1e6) < cfg.timestep_s(1e5)
     assert f"radius constant {cfg.radius_m * 1.4:.12e}" in deck
     assert deck.count("mesh/surface/stress/servo") == 3 and servo_walls("triaxial") == ("xhi", "yhi", "zhi")
     assert all(f"HARNESS STAGE {k} START" in deck for k in range(3))
@@ -32,7 +34,11 @@ def test_deck_carries_every_parameter(tmp_path):
 def test_rayleigh_timestep():
     cfg = DemConfig()
     assert cfg.rayleigh_time_s == pytest.approx(4.23e-6, rel=1e-3)
-    assert DemConfig(youngs_modulus_pa=5e11).timestep_s == pytest.approx(cfg.timestep_s / 500**0.5)
+    # at equal P/E the step scales with the Rayleigh time, i.e. as E^(-1/2)
+    stiff = DemConfig(youngs_modulus_pa=5e11, pressures_pa=(5e7,))
+    assert stiff.timestep_s() == pytest.approx(cfg.timestep_s() / 500**0.5)
+    # small P/E: the plain Rayleigh criterion
+    assert DemConfig(pressures_pa=(1e3,)).timestep_s() == pytest.approx(0.12 * cfg.rayleigh_time_s)
 
 
 @pytest.mark.parametrize("bad", [dict(geometry="shear"), dict(pressures_pa=(1e6, 1e5)), dict(pressures_pa=()),

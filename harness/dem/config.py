@@ -38,13 +38,18 @@ class DemConfig:
     friction_pw: float = 0.0
     box_edge_m: float = 0.01
     seed: int = 1
-    #: time step = safety x Rayleigh time of the smallest particle
+    #: time step = safety x Rayleigh time of the smallest particle x the stage factor
+    #: min(1, (timestep_pe_ref / (P/E))^(1/6)): Hertz contacts stiffen as overlap^(1/2),
+    #: i.e. as (P/E)^(1/3), so their period shrinks as (P/E)^(-1/6) (None: no factor)
     timestep_safety: float = 0.12
+    timestep_pe_ref: float | None = 2e-6
     #: servo wall speed limit (m/s); None = 0.1 m/s x sqrt(E / 1 GPa), a fixed wall
     #: displacement per Rayleigh time whatever the stiffness
     servo_vel_max_m_s: float | None = None
     servo_kp: float = 1.0
-    #: viscous damping time constant while relaxing, in time steps
+    #: Step counts below are in base steps (safety x Rayleigh time): a stage with a smaller
+    #: step runs proportionally more steps, so its physical times are the same.
+    #: viscous damping time constant while relaxing, in base steps
     damping_steps: float = 300.0
     #: relaxation is checked every chunk_steps (each run's set-up kicks the servo walls,
     #: so a chunk must span many damping times); a stage gives up after max_stage_steps
@@ -84,9 +89,13 @@ class DemConfig:
         return (math.pi * self.radius_m * math.sqrt(self.density_kg_m3 / self.shear_modulus_pa)
                 / (0.1631 * self.poisson_ratio + 0.8766))
 
-    @property
-    def timestep_s(self) -> float:
-        return self.timestep_safety * self.rayleigh_time_s
+    def timestep_s(self, pressure_pa: float | None = None) -> float:
+        """Time step (s) of the stage at ``pressure_pa`` (default: the first stage)."""
+        p = self.pressures_pa[0] if pressure_pa is None else pressure_pa
+        factor = 1.0
+        if self.timestep_pe_ref is not None:
+            factor = min(1.0, (self.timestep_pe_ref / (p / self.youngs_modulus_pa)) ** (1.0 / 6.0))
+        return self.base_timestep_s * factor
 
     @property
     def vel_max_m_s(self) -> float:
@@ -95,10 +104,18 @@ class DemConfig:
         return 0.1 * math.sqrt(self.youngs_modulus_pa / 1.0e9)
 
     @property
+    def base_timestep_s(self) -> float:
+        return self.timestep_safety * self.rayleigh_time_s
+
+    def steps(self, base_steps: int, pressure_pa: float) -> int:
+        """A count of base steps expressed in the steps of the stage at ``pressure_pa``."""
+        return int(math.ceil(base_steps * self.base_timestep_s / self.timestep_s(pressure_pa)))
+
+    @property
     def damping_kg_s(self) -> float:
-        """fix viscous gamma giving the smallest sphere a time constant of damping_steps steps."""
+        """fix viscous gamma giving the smallest sphere a time constant of damping_steps base steps."""
         mass = self.density_kg_m3 * 4.0 / 3.0 * math.pi * self.radius_m**3
-        return mass / (self.damping_steps * self.timestep_s)
+        return mass / (self.damping_steps * self.base_timestep_s)
 
     @property
     def liggghts_seeds(self) -> tuple[int, int, int, int]:

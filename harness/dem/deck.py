@@ -117,8 +117,8 @@ def render(cfg: DemConfig, run_dir: Path) -> Path:
         stage_dir = f"stage{k}"
         (run_dir / stage_dir).mkdir(exist_ok=True)
         stages.append(stage_template.substitute(
-            k=k, pressure=f"{p:.12e}", gamma=f"{cfg.damping_kg_s:.12e}",
-            max_chunks=max(1, cfg.max_stage_steps // cfg.chunk_steps), chunk_steps=cfg.chunk_steps,
+            k=k, pressure=f"{p:.12e}", gamma=f"{cfg.damping_kg_s:.12e}", dt=f"{cfg.timestep_s(p):.12e}",
+            max_chunks=max(1, cfg.max_stage_steps // cfg.chunk_steps), chunk_steps=cfg.steps(cfg.chunk_steps, p),
             ke_tol=f"{cfg.ke_tol * p * box_volume * p / cfg.youngs_modulus_pa:.6e}",
             force_tol=f"{cfg.force_tol:.6e}", stage_dir=stage_dir,
             atom_floats=" ".join([FLOAT] * 17),
@@ -126,7 +126,7 @@ def render(cfg: DemConfig, run_dir: Path) -> Path:
             pair_format=" ".join([FLOAT] * 6 + ["%.0f"] * 3 + [FLOAT] * 16),
             wall_columns=" ".join(f"c_wgl[{i}]" for i in range(1, WALL_COLUMNS + 1)),
             wall_format=" ".join([FLOAT] * 6 + ["%.0f"] * 3 + [FLOAT] * 3),
-            walls_print=walls_print, settle_steps=cfg.settle_steps,
+            walls_print=walls_print, settle_steps=cfg.steps(cfg.settle_steps, p),
         ))
     r_large = cfg.radius_m * cfg.size_ratio
     mono = cfg.size_ratio == 1.0
@@ -137,7 +137,7 @@ def render(cfg: DemConfig, run_dir: Path) -> Path:
         dom_lo=f"{-margin:.12e}", dom_hi=f"{L + margin:.12e}",
         skin=f"{0.4 * cfg.radius_m:.12e}",
         E=f"{cfg.youngs_modulus_pa:.12e}", nu=cfg.poisson_ratio, e=cfg.restitution,
-        mu_pp=cfg.friction_pp, mu_pw=cfg.friction_pw, dt=f"{cfg.timestep_s:.12e}",
+        mu_pp=cfg.friction_pp, mu_pw=cfg.friction_pw, dt=f"{cfg.timestep_s():.12e}",
         wall_fixes=wall_fixes, L=f"{L:.12e}", rho=cfg.density_kg_m3,
         seed1=seeds[0], seed2=seeds[1], seed3=seeds[2], seed4=seeds[3],
         r_small=f"{cfg.radius_m:.12e}", r_large=f"{r_large:.12e}",
