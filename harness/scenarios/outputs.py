@@ -88,7 +88,7 @@ def aggregate_frame(tidy: pd.DataFrame, scenario: Scenario) -> pd.DataFrame:
     agg.columns = [f"{m}_{'sd' if s == 'std' else s}" for m, s in agg.columns]
     agg.insert(0, "n_replicates", g.size())
     agg = agg.reset_index()
-    extra = [c for c in DATASET_COLUMNS[1:] if c in ok.columns]
+    extra = [c for c in DATASET_COLUMNS[1:] if c in ok.columns and c not in groups]
     first = g[extra].first().reset_index(drop=True)
     return pd.concat([agg[groups], first, agg.drop(columns=groups)], axis=1)
 

@@ -93,7 +93,12 @@ def run_scenarios(scenarios: list[Scenario], results_dir: Path, cache: PointCach
                 _write_dem_provenance(s, folder, time.perf_counter() - t)
                 out.written.append(s.name)
             continue
-        write_outputs(s, by_name.get(s.name, []), out.summary, folder, run_info)
+        try:
+            write_outputs(s, by_name.get(s.name, []), out.summary, folder, run_info)
+        except Exception as err:  # noqa: BLE001 -- the points are cached; the other scenarios go on
+            log.warning("writing %s failed", s.name, exc_info=True)
+            out.skipped[s.name] = f"writing the outputs failed: {type(err).__name__}: {err}"
+            continue
         out.written.append(s.name)
     out.wall_s = time.perf_counter() - t0
     return out
