@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import logging
 import shutil
 import tomllib
@@ -10,7 +11,7 @@ from pathlib import Path
 
 from ..errors import UserError
 from .config import DemConfig
-from .deck import TEMPLATE_DIR
+from .deck import TEMPLATE_DIR, template_hash
 from .runner import DEFAULT_CACHE, THERMO_FILE, DemRunError, run_dem
 
 log = logging.getLogger(__name__)
@@ -34,6 +35,18 @@ def load_spec(path: Path = DATASET_SPEC) -> list[tuple[str | None, DemConfig]]:
         variant = run.pop("variant", None)
         out.append((variant, DemConfig.from_dict(run, source=f"{path} [[run]] #{k + 1}")))
     return out
+
+
+def already_built(variant: str | None, cfg: DemConfig, out_dir: Path) -> bool:
+    """All datasets of this run are in out_dir, from the same config and deck templates."""
+    for p in cfg.pressures_pa:
+        sidecar = out_dir / dataset_name(cfg, p, variant) / "dataset.json"
+        if not sidecar.is_file():
+            return False
+        prov = json.loads(sidecar.read_text()).get("provenance", {})
+        if prov.get("dem_config") != cfg.to_dict() or prov.get("template_hash") != template_hash():
+            return False
+    return True
 
 
 def _build_one(variant: str | None, cfg: DemConfig, out_dir: Path, cache_dir: Path) -> list[str]:
@@ -61,7 +74,7 @@ def build_datasets(out_dir: Path, *, spec: Path = DATASET_SPEC, cache_dir: Path 
     from tqdm.auto import tqdm
 
     todo = [(v, c) for v, c in load_spec(spec)
-            if only is None or only in dataset_name(c, c.pressures_pa[0], v)]
+            if (only is None or only in dataset_name(c, c.pressures_pa[0], v)) and not already_built(v, c, out_dir)]
     results: dict[str, list[str]] = {}
     with ProcessPoolExecutor(max_workers=jobs) as pool:
         futures = {pool.submit(_build_one, v, c, out_dir, cache_dir): dataset_name(c, c.pressures_pa[-1], v)
