@@ -83,6 +83,9 @@ def _curve(opts, tidy, agg, records):
     xscale = float(opts.get("x_scale", 1.0))
     fig, axes = _panels(len(ys), opts.get("ncols"))
     for ax, y in zip(axes, ys):
+        if not np.isfinite(agg[f"{y}_mean"].to_numpy(float)).any():
+            ax.set_title(f"{y}: no data", fontsize=8)
+            continue
         for name, g in _hue_groups(agg, opts.get("hue")):
             g = g.sort_values(x)
             ax.errorbar(g[x].to_numpy(float) * xscale, g[f"{y}_mean"], yerr=g[f"{y}_sd"].fillna(0), marker="o",
@@ -91,7 +94,7 @@ def _curve(opts, tidy, agg, records):
         ax.set_ylabel(label(y))
         if opts.get("logx"):
             ax.set_xscale("log")
-        if opts.get("logy"):
+        if opts.get("logy") and (agg[f"{y}_mean"] > 0).any():
             ax.set_yscale("log")
         ax.grid(alpha=0.3)
     if opts.get("hue"):

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import json
 import logging
+import warnings
 from functools import lru_cache
 from pathlib import Path
 from typing import Any
@@ -199,7 +200,9 @@ def _check_one(s: pd.DataFrame, col: str, exp: dict[str, Any]) -> tuple[bool, st
         m = s.groupby(exp["vs"], sort=True)[col].mean()
         if len(m) < 2:
             return False, "fewer than two values"
-        rho = stats.spearmanr(m.index.to_numpy(float), m.to_numpy()).statistic
+        with warnings.catch_warnings():  # constant means: rho is NaN, the check fails
+            warnings.simplefilter("ignore", stats.ConstantInputWarning)
+            rho = stats.spearmanr(m.index.to_numpy(float), m.to_numpy()).statistic
         sign = 1 if trend == "increasing" else -1
         return bool(sign * rho >= 0.8), f"Spearman rho = {rho:.2f} ({m.iloc[0]:.3g} -> {m.iloc[-1]:.3g})"
     if trend == "flat":
