@@ -174,11 +174,11 @@ def _theta_model(a, b, c, d):
     return b - c / (a + d)
 
 
-def fit_regression(tidy: pd.DataFrame) -> dict[str, Any]:
+def fit_regression(tidy: pd.DataFrame, on: str = "A_true") -> dict[str, Any]:
     """Fit f_e = a A and theta_e = b - c / (A + d) over every successful point; 1-sigma from the covariance."""
     ok = tidy[tidy["ok"]]
-    A, fe, th = (ok[c].to_numpy(float) for c in ("A", "f_e", "theta_e_deg"))
-    out: dict[str, Any] = {"n_points": int(len(ok))}
+    A, fe, th = (ok[c].to_numpy(float) for c in (on, "f_e", "theta_e_deg"))
+    out: dict[str, Any] = {"n_points": int(len(ok)), "A_column": on}
     (a,), cov = curve_fit(lambda x, a: a * x, A, fe, p0=[np.median(fe / A)])
     out["f_e = a A"] = {"a": float(a), "a_sd": float(np.sqrt(cov[0, 0])),
                         "r2": _r2(fe, a * A)}
@@ -199,13 +199,14 @@ def _r2(y, yhat) -> float:
 
 
 def _regression(opts, tidy, agg, records):
-    fit = fit_regression(tidy)
+    on = opts.get("regress_on", "A_true")
+    fit = fit_regression(tidy, on)
     ok = tidy[tidy["ok"]]
     fig, (ax1, ax2) = _panels(2)
-    grid = np.geomspace(ok["A"].min(), ok["A"].max(), 200)
+    grid = np.geomspace(ok[on].min(), ok[on].max(), 200)
     for name, g in _hue_groups(ok, opts.get("hue")):
-        ax1.scatter(g["A"], g["f_e"], s=8, label=name or None)
-        ax2.scatter(g["A"], g["theta_e_deg"], s=8, label=name or None)
+        ax1.scatter(g[on], g["f_e"], s=8, label=name or None)
+        ax2.scatter(g[on], g["theta_e_deg"], s=8, label=name or None)
     lin = fit["f_e = a A"]
     ax1.plot(grid, lin["a"] * grid, "k-", lw=1, label=f"a = {lin['a']:.3g} ± {lin['a_sd']:.2g}")
     th = fit["theta_e = b - c / (A + d)"]

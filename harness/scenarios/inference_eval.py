@@ -73,6 +73,9 @@ def measure(exact: Dataset, measured: Dataset, result) -> tuple[dict[str, float]
     m["n_withheld"] = float(withheld.sum())
     trace = np.nanmean(measured.stress_pa[:, :3].sum(axis=1))
     m["A"] = float(NOISE_DIAGONAL * measured.youngs_modulus_pa / abs(trace))
+    # the same from the exact stresses: what the DEM regression of Fig. 17 is fitted on
+    # (the noisy mean trace is itself unreliable once the noise dominates, A >~ 10)
+    m["A_true"] = float(NOISE_DIAGONAL * exact.youngs_modulus_pa / abs(exact.stress_pa[:, :3].sum(axis=1).mean()))
     se = magnitude_errors(f, g) / mean_g
     arrays = {"f_gt_norm": np.linalg.norm(g, axis=1) / mean_g, "f_se_norm": se,
               "fn_se_norm": normal_errors(f, g, measured.contact_normal[true]) / mean_g,

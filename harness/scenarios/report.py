@@ -23,7 +23,8 @@ METRICS: dict[str, str] = {
     "sigma_e_w_<ij>": "the same over the particles whose stresses were withheld",
     "n_virtual": "number of virtual (over-detected) contacts added",
     "virtual_force": "mean |f| inferred on the virtual contacts, divided by <|f_GT|> (true value 0)",
-    "A": "E x 1e-4 / |<tr sigma_p>| over the particles with a (perturbed) stress",
+    "A": "E x 1e-4 / |<tr sigma_p>| over the particles with a (perturbed, i.e. measured) stress",
+    "A_true": "E x 1e-4 / |<tr sigma_p>| from the exact ground-truth stresses (Fig. 17 is fitted on it)",
     "solve_time_s": "solver wall time of the point",
 }
 AVERAGING = ("Per-contact errors average over the true contacts that took part in the inference "
@@ -95,7 +96,8 @@ def scenario_section(s: Scenario, folder: Path) -> str:
     if "regression" in extras:
         reg = extras["regression"]
         lin, th = reg["f_e = a A"], reg["theta_e = b - c / (A + d)"]
-        out += [f"Fit over {reg['n_points']} points (1-sigma from the curve_fit covariance):", "",
+        out += [f"Fit over {reg['n_points']} points on `{reg.get('A_column', 'A')}` "
+                "(1-sigma from the curve_fit covariance):", "",
                 f"- f_e = a A: a = {lin['a']:.4g} ± {lin['a_sd']:.2g} (R² = {lin['r2']:.3f})"]
         if "b" in th:
             out.append(f"- theta_e = b - c/(A + d): b = {th['b']:.4g} ± {th['b_sd']:.2g}, "
