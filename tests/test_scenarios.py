@@ -21,6 +21,7 @@ from harness.scenarios.cache import PointCache, key_material, point_key
 from harness.scenarios.compare import compare_results
 from harness.scenarios.regenerate import run_scenarios
 from harness.scenarios.report import write_report
+from harness.errors import UserError
 from harness.scenarios.spec import ScenarioError, expand, load_scenario, parse_scenario
 
 from .datafiles import SMALL_CONFIG, SMALL_STAGE, SMALL_WALL_POSITIONS
@@ -318,3 +319,30 @@ def test_default_evaluator_recovers_exact_forces_invariantly(tmp_path, small_dir
     assert set(tidy["status"]) == {"optimal"} and (tidy["inference_method"] == 3).all()
     prov = json.loads((tmp_path / "results" / "exact" / "provenance.json").read_text())
     assert "f_se_norm_gaussian_sd" in prov["extras"]
+
+
+def test_cells_whose_dataset_is_missing_are_left_out_and_reported(tmp_path, small_dir):
+    path = write_scenario(tmp_path, "partial", f"""
+        title = "t"
+        dataset = "{small_dir}/${{name}}"
+        evaluator = "{FAKE}"
+        [[chain]]
+        step = "stress_noise"
+        scale = 1.0
+        [sweep]
+        name = ["small", "not_built"]
+        [outputs]
+        plot = "curve"
+        x = "name"
+        y = ["f_e"]
+        """)
+    s = load_scenario(path)
+    with pytest.raises(UserError, match="not_built"):
+        expand(s)
+    missing = {}
+    assert [p.labels["name"] for p in expand(s, missing=missing)] == ["small"]
+    assert list(missing) == [f"{small_dir}/not_built"]
+    regen = run_scenarios([s], tmp_path / "results", PointCache(tmp_path / "cache"), executor="serial")
+    assert regen.written == ["partial"] and "partial" in regen.missing_cells
+    prov = json.loads((tmp_path / "results" / "partial" / "provenance.json").read_text())
+    assert prov["run"]["missing_cells"]["partial"] == missing

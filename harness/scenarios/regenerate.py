@@ -30,6 +30,8 @@ class Regeneration:
     summary: RunSummary | None
     written: list[str] = field(default_factory=list)
     skipped: dict[str, str] = field(default_factory=dict)
+    #: scenario -> {dataset name: reason} for cells left out because their dataset is missing
+    missing_cells: dict[str, dict[str, str]] = field(default_factory=dict)
     wall_s: float = 0.0
 
 
@@ -61,11 +63,20 @@ def run_scenarios(scenarios: list[Scenario], results_dir: Path, cache: PointCach
     inference = [s for s in scenarios if s.kind == "inference"]
     points_of: dict[str, list] = {}
     for s in inference:
+        missing: dict[str, str] = {}
         try:
-            points_of[s.name] = expand(s)
-        except UserError as err:  # e.g. a dataset not built yet: the other scenarios go on
+            points = expand(s, missing=missing)
+        except UserError as err:
             out.skipped[s.name] = str(err)
             log.warning("skipping %s: %s", s.name, err)
+            continue
+        if missing:  # e.g. a dataset not built: the cells that have one still run
+            out.missing_cells[s.name] = missing
+            log.warning("%s: %d dataset(s) missing, their cells left out", s.name, len(missing))
+        if points:
+            points_of[s.name] = points
+        else:
+            out.skipped[s.name] = "no dataset of the scenario exists: " + "; ".join(sorted(missing))
     all_points = [p for pts in points_of.values() for p in pts]
     if all_points:
         out.summary = run_points(all_points, cache, executor=executor, jobs=jobs, scheduler=scheduler,
@@ -77,7 +88,8 @@ def run_scenarios(scenarios: list[Scenario], results_dir: Path, cache: PointCach
                         "run_wall_s": None if out.summary is None else out.summary.wall_s,
                         "points_in_run": len(all_points),
                         "points_computed": out.summary.n_computed if out.summary else 0,
-                        "scenarios_in_run": [s.name for s in scenarios]}}
+                        "scenarios_in_run": [s.name for s in scenarios],
+                        "missing_cells": out.missing_cells}}
     for s in scenarios:
         folder = results_dir / s.name
         if s.name in out.skipped:

@@ -126,6 +126,9 @@ def scenario_section(s: Scenario, folder: Path) -> str:
                    + ", ".join(f"{k}: {v}" for k, v in statuses.items()))
     for f in prov.get("failures", [])[:10]:
         out.append(f"- FAILED {f['point']}: {f['error']}")
+    missing = sorted(run.get("missing_cells", {}).get(s.name, {}))
+    if missing:
+        out.append(f"- Left out, dataset not shipped ({len(missing)}): " + ", ".join(f"`{m}`" for m in missing))
     out.append("")
     return "\n".join(out)
 

@@ -171,11 +171,12 @@ def _text(v: Any) -> str:
     return f"{v:g}" if isinstance(v, float) else str(v)
 
 
-def expand(scenario: Scenario, resolve=None) -> list[Point]:
+def expand(scenario: Scenario, resolve=None, missing: dict[str, str] | None = None) -> list[Point]:
     """All points: the Cartesian product of sweep values and case axes, times replicates.
 
     ``resolve`` maps a dataset name to a path (default: the shipped datasets, or a path
-    relative to the scenario file).
+    relative to the scenario file). With a ``missing`` dict, cells whose dataset does not
+    exist are left out and recorded there (dataset name -> reason) instead of raising.
     """
     resolve = resolve or (lambda name: resolve_dataset_for(scenario, name))
     sweep_axes = [[(name, v) for v in values] for name, values in scenario.sweep.items()]
@@ -210,7 +211,13 @@ def expand(scenario: Scenario, resolve=None) -> list[Point]:
         for k, step in enumerate(_substitute(chain, env, f"{where}: chain")):
             params = {p: v for p, v in step.items() if p != "step"}
             steps.append((step["step"], params))
-        path = str(resolve(dataset))
+        try:
+            path = str(resolve(dataset))
+        except UserError as err:
+            if missing is None:
+                raise
+            missing[dataset] = str(err)
+            continue
         for rep in range(scenario.replicates):
             points.append(Point(scenario=scenario.name, labels=labels, dataset=path, chain=tuple(steps),
                                 inference=inference, seed=scenario.seed, replicate=rep,
