@@ -92,6 +92,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     build.add_argument("--jobs", type=int, default=2, help="LIGGGHTS runs at once")
     build.add_argument("--only", help="only runs whose name contains this text")
     build.add_argument("--cache", type=Path, default=None)
+    build.add_argument("--rebuild", action="store_true", help="re-run runs whose datasets are already there")
     build.set_defaults(func=_build)
     ds.set_defaults(func=lambda args: ds.print_help() or 2)
 
@@ -124,7 +125,8 @@ def _build(args: argparse.Namespace) -> int:
     from .dem.batch import build_datasets
     from .dem.runner import DEFAULT_CACHE
 
-    results = build_datasets(args.out, cache_dir=args.cache or DEFAULT_CACHE, jobs=args.jobs, only=args.only)
+    results = build_datasets(args.out, cache_dir=args.cache or DEFAULT_CACHE, jobs=args.jobs, only=args.only,
+                             rebuild=args.rebuild)
     failed = {k: v for k, v in results.items() if v and v[0].startswith("FAILED")}
     for label, names in results.items():
         print(f"{label}: {', '.join(names)}")

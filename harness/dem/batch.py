@@ -11,7 +11,7 @@ from pathlib import Path
 
 from ..errors import UserError
 from .config import DemConfig
-from .deck import TEMPLATE_DIR, template_hash
+from .deck import TEMPLATE_DIR
 from .runner import DEFAULT_CACHE, THERMO_FILE, DemRunError, run_dem
 
 log = logging.getLogger(__name__)
@@ -38,13 +38,17 @@ def load_spec(path: Path = DATASET_SPEC) -> list[tuple[str | None, DemConfig]]:
 
 
 def already_built(variant: str | None, cfg: DemConfig, out_dir: Path) -> bool:
-    """All datasets of this run are in out_dir, from the same config and deck templates."""
+    """All datasets of this run are in out_dir, from the same config.
+
+    The deck templates are not compared: a shipped dataset keeps the template hash
+    that made it in its provenance, and ``--rebuild`` re-runs it with today's decks.
+    """
     for p in cfg.pressures_pa:
         sidecar = out_dir / dataset_name(cfg, p, variant) / "dataset.json"
         if not sidecar.is_file():
             return False
         prov = json.loads(sidecar.read_text()).get("provenance", {})
-        if prov.get("dem_config") != cfg.to_dict() or prov.get("template_hash") != template_hash():
+        if prov.get("dem_config") != cfg.to_dict():
             return False
     return True
 
@@ -65,7 +69,8 @@ def _build_one(variant: str | None, cfg: DemConfig, out_dir: Path, cache_dir: Pa
 
 
 def build_datasets(out_dir: Path, *, spec: Path = DATASET_SPEC, cache_dir: Path = DEFAULT_CACHE,
-                   jobs: int = 2, only: str | None = None, progress: bool = True) -> dict[str, list[str]]:
+                   jobs: int = 2, only: str | None = None, rebuild: bool = False,
+                   progress: bool = True) -> dict[str, list[str]]:
     """Run (or fetch from the cache) every listed run; save its stages under out_dir.
 
     Returns {run label: dataset names or ['FAILED: reason']}; a failing run is recorded,
@@ -74,7 +79,7 @@ def build_datasets(out_dir: Path, *, spec: Path = DATASET_SPEC, cache_dir: Path 
     from tqdm.auto import tqdm
 
     todo = [(v, c) for v, c in load_spec(spec)
-            if (only is None or only in dataset_name(c, c.pressures_pa[0], v)) and not already_built(v, c, out_dir)]
+            if (only is None or only in dataset_name(c, c.pressures_pa[0], v)) and (rebuild or not already_built(v, c, out_dir))]
     results: dict[str, list[str]] = {}
     with ProcessPoolExecutor(max_workers=jobs) as pool:
         futures = {pool.submit(_build_one, v, c, out_dir, cache_dir): dataset_name(c, c.pressures_pa[-1], v)
