@@ -19,6 +19,7 @@ import pandas as pd
 from ..conventions import von_mises
 from ..dataset import Dataset
 from ..dataset_cli import SHIPPED
+from ..dem.runner import THERMO_FILE
 from ..equilibrium import COORDINATION_DEFINITION, contacts_per_particle
 from ..errors import UserError
 from ..provenance import provenance
@@ -68,7 +69,7 @@ def fig03_curves(root: Path = SHIPPED) -> pd.DataFrame:
     for geometry in GEOMETRIES:
         name = base_name(geometry, 1.0)
         ds = _load(name, root)
-        thermo = pd.read_csv(root / name / "thermo.csv")
+        thermo = pd.read_csv(root / name / THERMO_FILE)
         edge = ds.meta["provenance"]["dem_config"]["box_edge_m"]
         thermo = thermo[thermo["Atoms"] == ds.n_particles]
         if geometry == "uniaxial":

@@ -36,7 +36,7 @@ LIGGGHTS = os.environ.get("HARNESS_LIGGGHTS", "liggghts")
 INSTALL_HINT = ("install it with: apt-get update && apt-get install -y --no-install-recommends liggghts "
                 "(Debian's LIGGGHTS 3.8.0), or set HARNESS_LIGGGHTS to the binary")
 DEFAULT_CACHE = Path(os.environ.get("HARNESS_DEM_CACHE", Path.cwd() / "runs"))
-THERMO_FILE = "thermo.csv"  # the run's thermo table (loading history), beside its stage datasets
+THERMO_FILE = "thermo.csv.gz"  # the run's thermo table (loading history), beside its stage datasets
 GLOBAL_TOL = 1e-6
 PARTICLE_TOL = 1e-5
 
