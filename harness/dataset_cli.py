@@ -39,6 +39,8 @@ def dataset_info(ds: Dataset) -> dict:
         "youngs_modulus_pa": ds.meta.get("materials", {}).get("youngs_modulus_pa"),
         "n_equations": ops.n_equations,
         "n_unknowns": ops.n_unknowns,
+        "n_unknowns_definition": "3 N_c force components (harness infer reduces a frictionless contact to its "
+                                 "normal force, so it reports fewer)",
     }
 
 
