@@ -47,6 +47,8 @@ class DemConfig:
     #: displacement per Rayleigh time whatever the stiffness
     servo_vel_max_m_s: float | None = None
     servo_kp: float = 1.0
+    #: once a stage's servo error is below 0.5, kp drops to servo_kp x min(1, (servo_ep_ref P/E)^(2/3))
+    servo_ep_ref: float = 1e4
     #: Step counts below are in base steps (safety x Rayleigh time): a stage with a smaller
     #: step runs proportionally more steps, so its physical times are the same.
     #: viscous damping time constant while relaxing, in base steps
@@ -102,6 +104,10 @@ class DemConfig:
         if self.servo_vel_max_m_s is not None:
             return self.servo_vel_max_m_s
         return 0.1 * math.sqrt(self.youngs_modulus_pa / 1.0e9)
+
+    def relax_kp(self, pressure_pa: float) -> float:
+        """Servo gain near the target at ``pressure_pa``: constant loop gain whatever E/P."""
+        return self.servo_kp * min(1.0, (self.servo_ep_ref * pressure_pa / self.youngs_modulus_pa) ** (2.0 / 3.0))
 
     @property
     def base_timestep_s(self) -> float:

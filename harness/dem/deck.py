@@ -127,6 +127,8 @@ def render(cfg: DemConfig, run_dir: Path) -> Path:
             wall_columns=" ".join(f"c_wgl[{i}]" for i in range(1, WALL_COLUMNS + 1)),
             wall_format=" ".join([FLOAT] * 6 + ["%.0f"] * 3 + [FLOAT] * 3),
             walls_print=walls_print, settle_steps=cfg.steps(cfg.settle_steps, p),
+            servo_gentle=" ".join(f'"fix_modify {w} servo/ctrlParam {cfg.relax_kp(p):.6e} 0 0"'
+                                  for w in servo_walls(cfg.geometry)),
         ))
     r_large = cfg.radius_m * cfg.size_ratio
     mono = cfg.size_ratio == 1.0
