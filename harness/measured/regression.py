@@ -71,7 +71,7 @@ def fit_from_points(points: pd.DataFrame, source: str) -> RegressionFit:
     from ..figures.scenario_plots import fit_regression
 
     tidy = points.assign(ok=True) if "ok" not in points else points
-    fit = fit_regression(tidy)
+    fit = fit_regression(tidy, on="A")
     return _from_extras(fit, source, float(tidy["A"].min()), float(tidy["A"].max()))
 
 
