@@ -12,7 +12,7 @@ from pathlib import Path
 from ..errors import UserError
 from .config import DemConfig
 from .deck import TEMPLATE_DIR
-from .runner import DEFAULT_CACHE, THERMO_FILE, DemRunError, run_dem
+from .runner import DEFAULT_CACHE, THERMO_FILE, run_dem
 
 log = logging.getLogger(__name__)
 
@@ -88,7 +88,7 @@ def build_datasets(out_dir: Path, *, spec: Path = DATASET_SPEC, cache_dir: Path 
             label = futures[fut]
             try:
                 results[label] = fut.result()
-            except DemRunError as err:
+            except Exception as err:  # noqa: BLE001 -- one broken run must not cost the others
                 log.warning("%s failed: %s", label, err)
-                results[label] = [f"FAILED: {err}"]
+                results[label] = [f"FAILED: {type(err).__name__}: {err}"]
     return results
