@@ -71,7 +71,8 @@ def fig03_curves(root: Path = SHIPPED) -> pd.DataFrame:
         ds = _load(name, root)
         thermo = pd.read_csv(root / name / THERMO_FILE)
         edge = ds.meta["provenance"]["dem_config"]["box_edge_m"]
-        thermo = thermo[thermo["Atoms"] == ds.n_particles]
+        # drop each run's set-up row (LIGGGHTS counts wall forces twice there)
+        thermo = thermo[(thermo["Atoms"] == ds.n_particles) & (thermo["run"].diff() == 0)]
         if geometry == "uniaxial":
             h = thermo["pos_zhi"]
             stress = thermo["fw_zhi"] / edge**2

@@ -47,7 +47,9 @@ def read_thermo(path: str | Path) -> pd.DataFrame:
         raise DumpFormatError(f"{path}: no thermo table found")
     table = pd.concat(tables, ignore_index=True)
     table["Step"] = table["Step"].astype(np.int64)
-    return table.drop_duplicates("Step", keep="last").reset_index(drop=True)
+    # a run's set-up row repeats the step of the previous run's last row, with the wall
+    # forces counted twice: keep the earlier row
+    return table.drop_duplicates("Step", keep="first").reset_index(drop=True)
 
 
 def read_markers(path: str | Path) -> list[list[str]]:
