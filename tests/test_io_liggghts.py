@@ -146,3 +146,8 @@ def test_small_stage_assembles_into_a_static_packing():
     assert atom_force_mismatch(SMALL_STAGE, ds) < 1e-9
     # normals point into p and forces are repulsive
     assert np.all(np.einsum("ij,ij->i", ds.force_n, ds.contact_normal) > 0)
+    # for equal radii the middle of the overlap is the midpoint LIGGGHTS dumps
+    pairs = read_last_frame(SMALL_PAIRS)
+    pair = ds.contact_q >= 0
+    np.testing.assert_allclose(ds.contact_point_m[pair], pairs.columns_of("c_pgl[23]", "c_pgl[24]", "c_pgl[25]"),
+                               rtol=0, atol=1e-15)

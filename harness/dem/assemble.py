@@ -1,8 +1,10 @@
 """Turn one stage's LIGGGHTS dumps into a ground-truth Dataset (spec section 6).
 
-Pair contacts: p = atom i, q = atom j, force on i, normal (c_i - c_j)/|c_i - c_j|,
-contact point as LIGGGHTS reports it (the midpoint of the centres, consistent with its
-torques). Wall contacts: point = particle centre projected on the wall, normal = the
+Pair contacts: p = atom i, q = atom j, force on i, normal n = (c_i - c_j)/|c_i - c_j|,
+contact point c_i - (R_i - delta/2) n, the middle of the overlap, which is where
+LIGGGHTS's torques act (lever R - delta/2 on each sphere). For equal radii it is the
+midpoint of the centres that LIGGGHTS dumps; for a bidisperse packing the dumped point
+was ~1e-6 m off and left moment residuals of 1e-3. Wall contacts: point = particle centre projected on the wall, normal = the
 wall's normal into the packing; entries of one particle on several triangles of the same
 wall are summed; at a frictionless wall the force is projected on the normal.
 """
@@ -21,7 +23,7 @@ from .config import DemConfig
 from .deck import WALLS, wall
 
 PAIR = {"pos_i": (1, 2, 3), "pos_j": (4, 5, 6), "id_i": 7, "id_j": 8, "periodic": 9,
-        "force": (10, 11, 12), "point": (23, 24, 25)}
+        "force": (10, 11, 12)}
 WALLC = {"point": (1, 2, 3), "pos": (4, 5, 6), "mesh": 7, "tri": 8, "id": 9, "force": (10, 11, 12)}
 
 
@@ -66,9 +68,11 @@ def assemble_stage(stage_dir: Path, cfg: DemConfig, wall_positions: dict[str, fl
     p_pair = _indices(pairs, _cols(pairs, "pgl", PAIR["id_i"]), index_of, "atom id")
     q_pair = _indices(pairs, _cols(pairs, "pgl", PAIR["id_j"]), index_of, "atom id")
     f_pair = _cols(pairs, "pgl", PAIR["force"])
-    x_pair = _cols(pairs, "pgl", PAIR["point"])
     d = centre[p_pair] - centre[q_pair]
-    n_pair = d / np.linalg.norm(d, axis=1, keepdims=True)
+    dist = np.linalg.norm(d, axis=1)
+    n_pair = d / dist[:, None]
+    overlap = radius[p_pair] + radius[q_pair] - dist
+    x_pair = centre[p_pair] - (radius[p_pair] - overlap / 2)[:, None] * n_pair
 
     # wall contacts, summed over the triangles of one wall
     p_wall = _indices(walls, _cols(walls, "wgl", WALLC["id"]), index_of, "atom id")
