@@ -51,7 +51,9 @@ def test_exact_recovery_on_shipped_datasets(folder):
     from harness.operators import stresses_from_forces
 
     ds = ds.replace(stress_pa=stresses_from_forces(ds, ds.force_n))  # exact stresses
-    result = infer(ds, InferenceSettings(tol=1e-10))
+    # default tolerance (1e-8): at 1e-10 Clarabel stops AlmostSolved on these zero-optimum problems
+    result = infer(ds, InferenceSettings())
+    assert result.solution.status == "optimal"
     assert rel(result.forces_n, ds.force_n) < 1e-5
 
 
