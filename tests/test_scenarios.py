@@ -346,3 +346,17 @@ def test_cells_whose_dataset_is_missing_are_left_out_and_reported(tmp_path, smal
     assert regen.written == ["partial"] and "partial" in regen.missing_cells
     prov = json.loads((tmp_path / "results" / "partial" / "provenance.json").read_text())
     assert prov["run"]["missing_cells"]["partial"] == missing
+
+
+def test_a_check_with_nothing_to_compare_is_not_tested():
+    from types import SimpleNamespace
+
+    from harness.scenarios.outputs import evaluate_checks
+
+    flat = {"metric": "f_e", "vs": "packing", "trend": "flat", "ref": "591 spheres"}
+    rising = {"metric": "f_e", "vs": "P", "trend": "increasing"}
+    only_ref = pd.DataFrame({"packing": ["591 spheres"], "P": [0.1], "f_e_mean": [0.25]})
+    checks = evaluate_checks(only_ref, SimpleNamespace(expect=[flat, rising]))
+    assert [c["holds"] for c in checks] == [None, None]
+    both = pd.DataFrame({"packing": ["591 spheres", "2500 spheres"], "P": [0.1, 0.5], "f_e_mean": [0.25, 0.4]})
+    assert [c["holds"] for c in evaluate_checks(both, SimpleNamespace(expect=[flat, rising]))] == [False, True]

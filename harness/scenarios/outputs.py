@@ -184,22 +184,25 @@ def evaluate_checks(agg: pd.DataFrame, scenario: Scenario) -> list[dict[str, Any
             continue
         for_each = exp.get("for_each")
         subsets = [(k, s) for k, s in sub.groupby(for_each, sort=False)] if for_each else [("all", sub)]
-        holds, details = True, []
+        verdicts, details = [], []
         for label, s in subsets:
             ok, detail = _check_one(s, col, exp)
-            holds &= ok
+            verdicts.append(ok)
             details.append(f"{label}: {detail}" if for_each else detail)
-        res.update(holds=bool(holds), detail="; ".join(details))
+        # a subset with nothing to compare (e.g. its other cells' datasets are missing) is untested
+        holds = None if None in verdicts else all(verdicts)
+        res.update(holds=holds, detail="; ".join(details))
         results.append(res)
     return results
 
 
-def _check_one(s: pd.DataFrame, col: str, exp: dict[str, Any]) -> tuple[bool, str]:
+def _check_one(s: pd.DataFrame, col: str, exp: dict[str, Any]) -> tuple[bool | None, str]:
+    """(holds, detail); holds is None when the cells leave nothing to compare."""
     trend = exp["trend"]
     if trend in ("increasing", "decreasing"):
         m = s.groupby(exp["vs"], sort=True)[col].mean()
         if len(m) < 2:
-            return False, "fewer than two values"
+            return None, "fewer than two values: not tested"
         with warnings.catch_warnings():  # constant means: rho is NaN, the check fails
             warnings.simplefilter("ignore", stats.ConstantInputWarning)
             rho = stats.spearmanr(m.index.to_numpy(float), m.to_numpy()).statistic
@@ -208,6 +211,8 @@ def _check_one(s: pd.DataFrame, col: str, exp: dict[str, Any]) -> tuple[bool, st
     if trend == "flat":
         axis, rtol = exp["vs"], float(exp.get("rtol", 0.25))
         ref = s[s[axis] == exp["ref"]] if "ref" in exp else s.iloc[:1]
+        if ref.empty or s[axis].nunique() < 2:
+            return None, f"nothing to compare with {exp.get('ref', 'the first cell')}: not tested"
         r = float(ref[col].mean())
         dev = float(np.max(np.abs(s[col] - r)) / abs(r)) if r else float("inf")
         return bool(dev <= rtol), f"max relative change {dev:.2f} vs {exp.get('ref', 'first')} (tolerance {rtol})"
