@@ -5,11 +5,11 @@ from __future__ import annotations
 import json
 import logging
 import shutil
-import tomllib
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
 from ..errors import UserError
+from ..toml_files import read_toml
 from .config import DemConfig
 from .deck import TEMPLATE_DIR
 from .runner import DEFAULT_CACHE, THERMO_FILE, run_dem
@@ -25,10 +25,9 @@ def dataset_name(cfg: DemConfig, pressure_pa: float, variant: str | None = None)
 
 
 def load_spec(path: Path = DATASET_SPEC) -> list[tuple[str | None, DemConfig]]:
-    try:
-        runs = tomllib.loads(path.read_text())["run"]
-    except (FileNotFoundError, KeyError, tomllib.TOMLDecodeError) as err:
-        raise UserError(f"{path}: cannot read the [[run]] list ({err})") from None
+    runs = read_toml(path, "dataset list").get("run")
+    if not runs:
+        raise UserError(f"{path}: no [[run]] list")
     out = []
     for k, run in enumerate(runs):
         run = dict(run)

@@ -10,12 +10,12 @@ import dataclasses
 import hashlib
 import json
 import math
-import tomllib
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from ..errors import UserError
+from ..toml_files import read_toml
 
 GEOMETRIES = ("uniaxial", "triaxial")
 
@@ -165,11 +165,5 @@ class DemConfig:
 
     @classmethod
     def from_toml(cls, path: str | Path) -> "DemConfig":
-        path = Path(path)
-        try:
-            data = tomllib.loads(path.read_text())
-        except FileNotFoundError:
-            raise UserError(f"{path}: no such config file") from None
-        except tomllib.TOMLDecodeError as err:
-            raise UserError(f"{path}: {err}") from None
+        data = read_toml(path, "config file")
         return cls.from_dict(data.get("dem", data), source=str(path))

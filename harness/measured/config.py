@@ -8,12 +8,13 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import tomllib
+
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from ..perturbations import NOISE_DIAGONAL, NOISE_OFF_DIAGONAL
+from ..toml_files import read_toml
 from .errors import MeasuredConfigError, did_you_mean
 from .units import parse_quantity, unit_factor
 
@@ -76,11 +77,7 @@ def load_config(path: str | Path) -> MeasuredConfig:
     if not path.is_file():
         raise MeasuredConfigError(f"{path}: the file of constants and units is missing "
                                   f"(see docs/measured_data.md)")
-    try:
-        raw = tomllib.loads(path.read_text())
-    except tomllib.TOMLDecodeError as err:
-        raise MeasuredConfigError(f"{path}: not valid TOML: {err}") from None
-    return config_from_dict(raw, str(path))
+    return config_from_dict(read_toml(path, "file of constants and units", MeasuredConfigError), str(path))
 
 
 def config_from_dict(raw: dict[str, Any], where: str) -> MeasuredConfig:

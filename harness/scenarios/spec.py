@@ -12,12 +12,13 @@ from __future__ import annotations
 import copy
 import itertools
 import re
-import tomllib
+
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from ..errors import UserError
+from ..toml_files import read_toml
 
 KINDS = ("inference", "dem")
 _VAR = re.compile(r"\$\{(\w+)\}|\$(\w+)")
@@ -91,13 +92,7 @@ class Scenario:
 def load_scenario(path: str | Path) -> Scenario:
     """Parse and validate one scenario file."""
     path = Path(path)
-    try:
-        raw = tomllib.loads(path.read_text())
-    except FileNotFoundError:
-        raise ScenarioError(f"{path}: no such scenario file") from None
-    except tomllib.TOMLDecodeError as err:
-        raise ScenarioError(f"{path}: not valid TOML ({err})") from None
-    return parse_scenario(raw, path)
+    return parse_scenario(read_toml(path, "scenario file", ScenarioError), path)
 
 
 def parse_scenario(raw: dict[str, Any], path: Path) -> Scenario:
