@@ -174,7 +174,7 @@ def evaluate_checks(agg: pd.DataFrame, scenario: Scenario) -> list[dict[str, Any
     """
     results = []
     for exp in scenario.expect:
-        metric, trend = exp["metric"], exp["trend"]
+        metric = exp["metric"]
         sub = _select(agg, exp.get("where", {}))
         col = f"{metric}_mean"
         res = {**exp, "holds": None, "detail": ""}

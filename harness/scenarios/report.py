@@ -148,7 +148,7 @@ def write_report(results_dir: Path, scenarios_dir: Path, out: Path) -> Path:
                  f"{run_all['points_from_cache']} from cache, {run_all['failed']} failed), git "
                  f"{run_all.get('git_commit', '?')[:12]}.", ""]
         if run_all.get("skipped"):
-            head += [f"Skipped: " + "; ".join(f"{k} ({v})" for k, v in run_all["skipped"].items()), ""]
+            head += ["Skipped: " + "; ".join(f"{k} ({v})" for k, v in run_all["skipped"].items()), ""]
     cold = 0.0
     for s in scenarios:
         p = _load(results_dir / s.name, "provenance.json")
