@@ -106,8 +106,10 @@ def run_dem(cfg: DemConfig, *, cache_dir: Path = DEFAULT_CACHE, n_procs: int = 1
     attempts: list[dict] = []
     accepted: dict[int, Path] = {}
     reasons: dict[int, str] = {}
-    # attempt plan: as asked; relax longer (criteria 100x / 10x tighter); then new seeds
-    plan = [cfg, cfg.with_(ke_tol=cfg.ke_tol / 100, force_tol=cfg.force_tol / 10)]
+    # attempt plan: as asked; relax longer (twice the steps, criteria 100x / 10x tighter); new seeds.
+    # Tighter criteria alone replay the same trajectory when a stage ran out of steps.
+    plan = [cfg, cfg.with_(max_stage_steps=2 * cfg.max_stage_steps, ke_tol=cfg.ke_tol / 100,
+                           force_tol=cfg.force_tol / 10)]
     plan += [cfg.with_(seed=cfg.seed + k) for k in range(1, max(1, max_attempts - 1))]
     for k, attempt_cfg in enumerate(plan[:max_attempts]):
         run_dir = folder / f"attempt{k}"
