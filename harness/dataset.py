@@ -191,13 +191,19 @@ class Dataset:
         )
 
 
-def _indices_of(keys: np.ndarray, values: np.ndarray, path: Path, column: str,
-                rows: np.ndarray | None = None) -> np.ndarray:
-    """Positions of ``values`` in ``keys``; a value not in keys is an error naming its row."""
+def positions_in(keys: np.ndarray, values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(positions of ``values`` in ``keys``, mask of the values not in keys), vectorised."""
     order = np.argsort(keys)
     pos = np.clip(np.searchsorted(keys, values, sorter=order), 0, max(len(keys) - 1, 0))
     found = order[pos] if len(keys) else pos
     bad = (keys[found] != values) if len(keys) else np.ones(len(values), bool)
+    return found, bad
+
+
+def _indices_of(keys: np.ndarray, values: np.ndarray, path: Path, column: str,
+                rows: np.ndarray | None = None) -> np.ndarray:
+    """Positions of ``values`` in ``keys``; a value not in keys is an error naming its row."""
+    found, bad = positions_in(keys, values)
     if bad.any():
         k = int(np.flatnonzero(bad)[0])
         row = int(rows[k]) if rows is not None else k

@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from ..conventions import WALL
-from ..dataset import Dataset
+from ..dataset import Dataset, positions_in
 from ..io.liggghts_dump import DumpFormatError, DumpFrame, read_last_frame
 from ..operators import stresses_from_forces
 from .config import DemConfig
@@ -33,16 +33,16 @@ def _cols(frame: DumpFrame, compute: str, idx) -> np.ndarray:
     return out[:, 0] if np.isscalar(idx) else out
 
 
-def _indices(frame: DumpFrame, ids: np.ndarray, index_of: dict, what: str) -> np.ndarray:
+def _indices(frame: DumpFrame, ids: np.ndarray, atom_ids: np.ndarray, what: str) -> np.ndarray:
+    """Particle indices of the ``ids`` a dump row names; an unknown id is an error naming its line."""
     ids = ids.astype(np.int64)
-    known = np.isin(ids, np.fromiter(index_of, np.int64))
-    if not known.all():
-        row = int(np.flatnonzero(~known)[0])
+    found, unknown = positions_in(atom_ids, ids)
+    if unknown.any():
+        row = int(np.flatnonzero(unknown)[0])
         raise DumpFormatError(
             f"{frame.path}: line {frame.line_of_row(row)}: {what} {ids[row]} is not an atom of the atom dump"
         )
-    lookup = np.vectorize(index_of.__getitem__, otypes=[np.int64])
-    return lookup(ids) if len(ids) else ids
+    return found
 
 
 def assemble_stage(stage_dir: Path, cfg: DemConfig, wall_positions: dict[str, float],
@@ -58,15 +58,14 @@ def assemble_stage(stage_dir: Path, cfg: DemConfig, wall_positions: dict[str, fl
     meta = {**meta, "loading": {**meta.get("loading", {}), "dump_timestep": atoms.timestep}}
     order = np.argsort(atoms.column("id"))
     ids = atoms.column("id")[order].astype(np.int64)
-    index_of = {int(i): k for k, i in enumerate(ids)}
     centre = atoms.columns_of("x", "y", "z")[order]
     radius = atoms.column("radius")[order]
 
     # pair contacts
     if np.any(_cols(pairs, "pgl", PAIR["periodic"]) != 0):
         raise DumpFormatError(f"{pairs.path}: periodic contacts are not supported (walls bound the box)")
-    p_pair = _indices(pairs, _cols(pairs, "pgl", PAIR["id_i"]), index_of, "atom id")
-    q_pair = _indices(pairs, _cols(pairs, "pgl", PAIR["id_j"]), index_of, "atom id")
+    p_pair = _indices(pairs, _cols(pairs, "pgl", PAIR["id_i"]), ids, "atom id")
+    q_pair = _indices(pairs, _cols(pairs, "pgl", PAIR["id_j"]), ids, "atom id")
     f_pair = _cols(pairs, "pgl", PAIR["force"])
     d = centre[p_pair] - centre[q_pair]
     dist = np.linalg.norm(d, axis=1)
@@ -75,7 +74,7 @@ def assemble_stage(stage_dir: Path, cfg: DemConfig, wall_positions: dict[str, fl
     x_pair = centre[p_pair] - (radius[p_pair] - overlap / 2)[:, None] * n_pair
 
     # wall contacts, summed over the triangles of one wall
-    p_wall = _indices(walls, _cols(walls, "wgl", WALLC["id"]), index_of, "atom id")
+    p_wall = _indices(walls, _cols(walls, "wgl", WALLC["id"]), ids, "atom id")
     mesh = _cols(walls, "wgl", WALLC["mesh"]).astype(np.int64)
     if np.any((mesh < 0) | (mesh >= len(WALLS))):
         row = int(np.flatnonzero((mesh < 0) | (mesh >= len(WALLS)))[0])
