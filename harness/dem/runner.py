@@ -174,7 +174,7 @@ def _run_liggghts(run_dir: Path, cfg: DemConfig, *, n_procs: int, timeout_s: flo
     header: list[str] | None = None
     with open(screen, "w") as out:
         proc = subprocess.Popen(_command(n_procs), cwd=run_dir, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                                stdin=subprocess.DEVNULL, text=True, bufsize=1)
+                                stdin=subprocess.DEVNULL, text=True, errors="replace", bufsize=1)
         try:
             for line in proc.stdout:  # type: ignore[union-attr]
                 out.write(line)
