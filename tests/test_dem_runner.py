@@ -41,6 +41,31 @@ def test_rayleigh_timestep():
     assert DemConfig(pressures_pa=(1e3,)).timestep_s() == pytest.approx(0.12 * cfg.rayleigh_time_s)
 
 
+def test_servo_gain_near_target_bounds_the_wall_step():
+    # the paper's packing keeps the full gain at every pressure of the grid
+    soft = DemConfig(pressures_pa=(1e5, 5e5, 1e6, 1e7, 5e7))
+    assert all(soft.relax_kp(p) == 1.0 for p in soft.pressures_pa)
+    # a 500x stiffer one: the wall moves per step by servo_step_overlap of the overlap scale
+    stiff = DemConfig(youngs_modulus_pa=5e11)
+    kp = stiff.relax_kp(1e5)
+    assert kp < 0.5
+    per_step = stiff.vel_max_m_s * kp * stiff.timestep_s(1e5)
+    assert per_step == pytest.approx(stiff.servo_step_overlap * stiff.radius_m * (1e5 / 5e11) ** (2 / 3))
+
+
+def test_first_stage_has_time_for_the_approach(tmp_path):
+    # at vel_max a wall crosses half the box within the extra chunks, whatever E
+    for E in (1e9, 5e11):
+        cfg = DemConfig(youngs_modulus_pa=E)
+        chunk_s = cfg.steps(cfg.chunk_steps, cfg.pressures_pa[0]) * cfg.timestep_s()
+        assert cfg.approach_chunks * chunk_s * cfg.vel_max_m_s >= 0.5 * cfg.box_edge_m
+    cfg = DemConfig(youngs_modulus_pa=5e11, pressures_pa=(1e5, 1e6))
+    deck = render(cfg, tmp_path).read_text()
+    limit = cfg.max_stage_steps // cfg.chunk_steps
+    assert f"variable chunk0 loop {limit + cfg.approach_chunks}" in deck
+    assert f"variable chunk1 loop {limit}\n" in deck
+
+
 @pytest.mark.parametrize("bad", [dict(geometry="shear"), dict(pressures_pa=(1e6, 1e5)), dict(pressures_pa=()),
                                  dict(size_ratio=0.5), dict(n_particles=0)])
 def test_bad_config_is_a_clear_error(bad):

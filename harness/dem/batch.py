@@ -37,17 +37,20 @@ def load_spec(path: Path = DATASET_SPEC) -> list[tuple[str | None, DemConfig]]:
 
 
 def already_built(variant: str | None, cfg: DemConfig, out_dir: Path) -> bool:
-    """All datasets of this run are in out_dir, from the same config.
+    """All datasets of this run are in out_dir, made from the same physical system.
 
-    The deck templates are not compared: a shipped dataset keeps the template hash
-    that made it in its provenance, and ``--rebuild`` re-runs it with today's decks.
+    Only the PHYSICAL_FIELDS of the config are compared (the numerical ones say how the
+    packing was brought to rest, which its acceptance certifies), and not the deck
+    templates: a shipped dataset keeps the full config and template hash that made it in
+    its provenance, and ``--rebuild`` re-runs it with today's numerics and decks.
     """
+    wanted = cfg.physical_dict()
     for p in cfg.pressures_pa:
         sidecar = out_dir / dataset_name(cfg, p, variant) / "dataset.json"
         if not sidecar.is_file():
             return False
-        prov = json.loads(sidecar.read_text()).get("provenance", {})
-        if prov.get("dem_config") != cfg.to_dict():
+        made_from = json.loads(sidecar.read_text()).get("provenance", {}).get("dem_config", {})
+        if {k: made_from.get(k) for k in wanted} != wanted:
             return False
     return True
 

@@ -19,6 +19,12 @@ from ..toml_files import read_toml
 
 GEOMETRIES = ("uniaxial", "triaxial")
 
+#: the fields that say which packing is made (the rest only say how it is brought to rest,
+#: which the equilibrium acceptance certifies on the result)
+PHYSICAL_FIELDS = ("geometry", "pressures_pa", "n_particles", "radius_m", "size_ratio", "density_kg_m3",
+                   "youngs_modulus_pa", "poisson_ratio", "restitution", "friction_pp", "friction_pw",
+                   "box_edge_m", "seed")
+
 
 @dataclass(frozen=True)
 class DemConfig:
@@ -43,18 +49,20 @@ class DemConfig:
     #: i.e. as (P/E)^(1/3), so their period shrinks as (P/E)^(-1/6) (None: no factor)
     timestep_safety: float = 0.12
     timestep_pe_ref: float | None = 2e-6
-    #: servo wall speed limit (m/s); None = 0.1 m/s x sqrt(E / 1 GPa), a fixed wall
-    #: displacement per Rayleigh time whatever the stiffness
+    #: servo wall speed limit (m/s); None = 0.1 m/s whatever E. (Scaling it as sqrt(E) made
+    #: the wall hit loose spheres so hard at E = 100 GPa that the impacts rivalled the target force.)
     servo_vel_max_m_s: float | None = None
     servo_kp: float = 1.0
-    #: once a stage's servo error is below 0.5, kp drops to servo_kp x min(1, (servo_ep_ref P/E)^(2/3))
-    servo_ep_ref: float = 1e4
+    #: once a stage's servo error is below 0.5, a wall moves per step by at most this fraction of
+    #: the Hertz overlap scale R (P/E)^(2/3) (see relax_kp); above it a stiff packing's wall chatters
+    servo_step_overlap: float = 0.05
     #: Step counts below are in base steps (safety x Rayleigh time): a stage with a smaller
     #: step runs proportionally more steps, so its physical times are the same.
     #: viscous damping time constant while relaxing, in base steps
     damping_steps: float = 300.0
     #: relaxation is checked every chunk_steps (each run's set-up kicks the servo walls,
-    #: so a chunk must span many damping times); a stage gives up after max_stage_steps
+    #: so a chunk must span many damping times); a stage gives up after max_stage_steps,
+    #: plus, for the first stage, the time a wall needs to cross half the box at vel_max
     chunk_steps: int = 20000
     max_stage_steps: int = 600_000
     #: damped steps after the rest criterion is met; the dump is at the last of them
@@ -103,11 +111,25 @@ class DemConfig:
     def vel_max_m_s(self) -> float:
         if self.servo_vel_max_m_s is not None:
             return self.servo_vel_max_m_s
-        return 0.1 * math.sqrt(self.youngs_modulus_pa / 1.0e9)
+        return 0.1
 
     def relax_kp(self, pressure_pa: float) -> float:
-        """Servo gain near the target at ``pressure_pa``: constant loop gain whatever E/P."""
-        return self.servo_kp * min(1.0, (self.servo_ep_ref * pressure_pa / self.youngs_modulus_pa) ** (2.0 / 3.0))
+        """Servo gain near the target at ``pressure_pa``.
+
+        The wall moves vel_max kp err per second, so per step by vel_max kp dt at err = 1; the
+        packing's stiffness sets the length that matters, the overlap scale R (P/E)^(2/3). At
+        E = 1 GPa, P = 0.1 MPa and the plain Rayleigh step, kp = 1 moved the wall by 0.047 of
+        it per step and came to rest without overshoot; a 100x stiffer packing chattered.
+        """
+        overlap = self.radius_m * (pressure_pa / self.youngs_modulus_pa) ** (2.0 / 3.0)
+        per_step = self.vel_max_m_s * self.timestep_s(pressure_pa)
+        return self.servo_kp * min(1.0, self.servo_step_overlap * overlap / per_step)
+
+    @property
+    def approach_chunks(self) -> int:
+        """Chunks a wall needs to cross half the box at vel_max (added to the first stage's limit)."""
+        chunk_s = self.steps(self.chunk_steps, self.pressures_pa[0]) * self.timestep_s()
+        return int(math.ceil(0.5 * self.box_edge_m / self.vel_max_m_s / chunk_s))
 
     @property
     def base_timestep_s(self) -> float:
@@ -141,6 +163,11 @@ class DemConfig:
         d = dataclasses.asdict(self)
         d["pressures_pa"] = list(self.pressures_pa)
         return d
+
+    def physical_dict(self) -> dict[str, Any]:
+        """The PHYSICAL_FIELDS of to_dict()."""
+        d = self.to_dict()
+        return {k: d[k] for k in PHYSICAL_FIELDS}
 
     def key(self, *extra: str) -> str:
         """Hash of the config and of anything else the run depends on (template, version)."""

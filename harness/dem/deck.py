@@ -118,7 +118,8 @@ def render(cfg: DemConfig, run_dir: Path) -> Path:
         (run_dir / stage_dir).mkdir(exist_ok=True)
         stages.append(stage_template.substitute(
             k=k, pressure=f"{p:.12e}", gamma=f"{cfg.damping_kg_s:.12e}", dt=f"{cfg.timestep_s(p):.12e}",
-            max_chunks=max(1, cfg.max_stage_steps // cfg.chunk_steps), chunk_steps=cfg.steps(cfg.chunk_steps, p),
+            max_chunks=max(1, cfg.max_stage_steps // cfg.chunk_steps) + (cfg.approach_chunks if k == 0 else 0),
+            chunk_steps=cfg.steps(cfg.chunk_steps, p),
             ke_tol=f"{cfg.ke_tol * p * box_volume * p / cfg.youngs_modulus_pa:.6e}",
             force_tol=f"{cfg.force_tol:.6e}", stage_dir=stage_dir,
             atom_floats=" ".join([FLOAT] * 17),
