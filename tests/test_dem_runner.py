@@ -54,11 +54,11 @@ def test_servo_gain_near_target_bounds_the_wall_step():
 
 
 def test_first_stage_has_time_for_the_approach(tmp_path):
-    # at vel_max a wall crosses half the box within the extra chunks, whatever E
+    # at vel_max a wall crosses the box within the extra chunks, whatever E
     for E in (1e9, 5e11):
         cfg = DemConfig(youngs_modulus_pa=E)
         chunk_s = cfg.steps(cfg.chunk_steps, cfg.pressures_pa[0]) * cfg.timestep_s()
-        assert cfg.approach_chunks * chunk_s * cfg.vel_max_m_s >= 0.5 * cfg.box_edge_m
+        assert cfg.approach_chunks * chunk_s * cfg.vel_max_m_s >= cfg.box_edge_m
     cfg = DemConfig(youngs_modulus_pa=5e11, pressures_pa=(1e5, 1e6))
     deck = render(cfg, tmp_path).read_text()
     limit = cfg.max_stage_steps // cfg.chunk_steps

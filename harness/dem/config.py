@@ -62,7 +62,8 @@ class DemConfig:
     damping_steps: float = 300.0
     #: relaxation is checked every chunk_steps (each run's set-up kicks the servo walls,
     #: so a chunk must span many damping times); a stage gives up after max_stage_steps,
-    #: plus, for the first stage, the time a wall needs to cross half the box at vel_max
+    #: plus, for the first stage, the time a wall needs to cross the box at vel_max (loose
+    #: spheres pushed ahead of it slow it to about half of vel_max, and it travels about L / 2)
     chunk_steps: int = 20000
     max_stage_steps: int = 600_000
     #: damped steps after the rest criterion is met; the dump is at the last of them
@@ -127,9 +128,9 @@ class DemConfig:
 
     @property
     def approach_chunks(self) -> int:
-        """Chunks a wall needs to cross half the box at vel_max (added to the first stage's limit)."""
+        """Chunks a wall needs to cross the box at vel_max (added to the first stage's limit)."""
         chunk_s = self.steps(self.chunk_steps, self.pressures_pa[0]) * self.timestep_s()
-        return int(math.ceil(0.5 * self.box_edge_m / self.vel_max_m_s / chunk_s))
+        return int(math.ceil(self.box_edge_m / self.vel_max_m_s / chunk_s))
 
     @property
     def base_timestep_s(self) -> float:
