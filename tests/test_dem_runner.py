@@ -100,7 +100,7 @@ def test_small_packing_end_to_end_and_cached(tmp_path):
 @pytest.mark.liggghts
 def test_state_not_at_rest_is_refused(tmp_path):
     # stop the loading after 30,000 steps: the packing is still moving when dumped
-    cfg = DemConfig(**SMALL_CONFIG, chunk_steps=30000, max_stage_steps=30000, settle_steps=1)
+    cfg = DemConfig(**SMALL_CONFIG, chunk_steps=30000, max_stage_steps=30000, settle_steps=1, approach_crossings=0)
     with pytest.raises(DemRunError, match=r"not at rest: \|K_eq f\|/\|K_st f\| = .*rest criterion was never met"):
         run_dem(cfg, cache_dir=tmp_path, progress=False, max_attempts=1)
     attempts = list(tmp_path.glob("*/attempt0/screen.log"))

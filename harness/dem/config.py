@@ -62,10 +62,12 @@ class DemConfig:
     damping_steps: float = 300.0
     #: relaxation is checked every chunk_steps (each run's set-up kicks the servo walls,
     #: so a chunk must span many damping times); a stage gives up after max_stage_steps,
-    #: plus, for the first stage, the time a wall needs to cross the box at vel_max (loose
-    #: spheres pushed ahead of it slow it to about half of vel_max, and it travels about L / 2)
+    #: plus, for the first stage, the time a wall needs to cross the box approach_crossings
+    #: times at vel_max (loose spheres pushed ahead of it slow it to about half of vel_max,
+    #: and it travels about L / 2)
     chunk_steps: int = 20000
     max_stage_steps: int = 600_000
+    approach_crossings: float = 1.0
     #: damped steps after the rest criterion is met; the dump is at the last of them
     settle_steps: int = 20000
     #: rest when KE < ke_tol x (P V_box) (P/E) and every servo force is within force_tol
@@ -128,9 +130,9 @@ class DemConfig:
 
     @property
     def approach_chunks(self) -> int:
-        """Chunks a wall needs to cross the box at vel_max (added to the first stage's limit)."""
+        """Chunks a wall needs to cross the box approach_crossings times at vel_max (added to the first stage)."""
         chunk_s = self.steps(self.chunk_steps, self.pressures_pa[0]) * self.timestep_s()
-        return int(math.ceil(self.box_edge_m / self.vel_max_m_s / chunk_s))
+        return int(math.ceil(self.approach_crossings * self.box_edge_m / self.vel_max_m_s / chunk_s))
 
     @property
     def base_timestep_s(self) -> float:
