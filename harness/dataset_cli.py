@@ -104,12 +104,19 @@ def _list(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(rows, indent=2))
         return 0
+    from .dem.batch import LEFT_OUT_FILE, read_left_out
+
     if not rows:
         print(f"no datasets under {args.root}")
     for r in rows:
         print(f"{r['name']:<40} {r['geometry']:<9} P={r['pressure_pa'] / 1e6:<5g}MPa "
               f"E={r['youngs_modulus_pa'] / 1e9:<4g}GPa N={r['n_particles']:<5} "
               f"|K_eq f|/|K_st f|={r['equilibrium_residual']:.1e}")
+    left_out = read_left_out(args.root)
+    if left_out:
+        print(f"\nleft out ({args.root / LEFT_OUT_FILE}):")
+        for name, entry in left_out.items():
+            print(f"  {name}: {entry['reason'].splitlines()[0]}")
     return 0
 
 

@@ -17,6 +17,8 @@ from .runner import DEFAULT_CACHE, THERMO_FILE, run_dem
 log = logging.getLogger(__name__)
 
 DATASET_SPEC = TEMPLATE_DIR / "datasets.toml"
+#: datasets of the list that no attempt brought to rest, with the reason (in the datasets folder)
+LEFT_OUT_FILE = "LEFT_OUT.json"
 
 
 def dataset_name(cfg: DemConfig, pressure_pa: float, variant: str | None = None) -> str:
@@ -55,6 +57,25 @@ def already_built(variant: str | None, cfg: DemConfig, out_dir: Path) -> bool:
     return True
 
 
+def read_left_out(out_dir: Path) -> dict[str, dict]:
+    """{dataset name: {"reason", "config"}} of the listed datasets that were left out."""
+    path = out_dir / LEFT_OUT_FILE
+    return json.loads(path.read_text()) if path.is_file() else {}
+
+
+def _record(out_dir: Path, built: list[str], left_out: dict[str, str], cfg: DemConfig) -> None:
+    record = read_left_out(out_dir)
+    for name in built:
+        record.pop(name, None)
+    for name, why in left_out.items():
+        record[name] = {"reason": why, "config": cfg.to_dict()}
+    path = out_dir / LEFT_OUT_FILE
+    if record:
+        path.write_text(json.dumps(dict(sorted(record.items())), indent=1) + "\n")
+    elif path.exists():
+        path.unlink()
+
+
 def _build_one(variant: str | None, cfg: DemConfig, out_dir: Path, cache_dir: Path) -> list[str]:
     result = run_dem(cfg, cache_dir=cache_dir, progress=False)
     names = []
@@ -66,8 +87,9 @@ def _build_one(variant: str | None, cfg: DemConfig, out_dir: Path, cache_dir: Pa
         ds.replace(meta={**ds.meta, "name": name}).save(target)
         shutil.copy(result.folder / f"stage{ds.meta['loading']['stage']}" / THERMO_FILE, target / THERMO_FILE)
         names.append(name)
-    names += [f"LEFT OUT {dataset_name(cfg, cfg.pressures_pa[s], variant)}: {why}" for s, why in result.missing.items()]
-    return names
+    left_out = {dataset_name(cfg, cfg.pressures_pa[s], variant): why for s, why in result.missing.items()}
+    _record(out_dir, names, left_out, cfg)
+    return names + [f"LEFT OUT {name}: {why}" for name, why in left_out.items()]
 
 
 def build_datasets(out_dir: Path, *, spec: Path = DATASET_SPEC, cache_dir: Path = DEFAULT_CACHE,
@@ -84,8 +106,8 @@ def build_datasets(out_dir: Path, *, spec: Path = DATASET_SPEC, cache_dir: Path 
             if (only is None or only in dataset_name(c, c.pressures_pa[0], v)) and (rebuild or not already_built(v, c, out_dir))]
     results: dict[str, list[str]] = {}
     with ProcessPoolExecutor(max_workers=jobs) as pool:
-        futures = {pool.submit(_build_one, v, c, out_dir, cache_dir): dataset_name(c, c.pressures_pa[-1], v)
-                   for v, c in todo}
+        todo_by_label = {dataset_name(c, c.pressures_pa[-1], v): (v, c) for v, c in todo}
+        futures = {pool.submit(_build_one, v, c, out_dir, cache_dir): label for label, (v, c) in todo_by_label.items()}
         for fut in tqdm(as_completed(futures), total=len(futures), desc="DEM runs", disable=not progress):
             label = futures[fut]
             try:
@@ -93,4 +115,7 @@ def build_datasets(out_dir: Path, *, spec: Path = DATASET_SPEC, cache_dir: Path 
             except Exception as err:  # noqa: BLE001 -- one broken run must not cost the others
                 log.warning("%s failed: %s", label, err)
                 results[label] = [f"FAILED: {type(err).__name__}: {err}"]
+                variant, cfg = todo_by_label[label]
+                _record(out_dir, [], {dataset_name(cfg, p, variant): f"{type(err).__name__}: {err}"
+                                      for p in cfg.pressures_pa}, cfg)
     return results
