@@ -58,10 +58,11 @@ class DemConfig:
     servo_step_overlap: float = 0.05
     #: Step counts below are in base steps (safety x Rayleigh time): a stage with a smaller
     #: step runs proportionally more steps, so its physical times are the same.
-    #: viscous damping time constant while relaxing, in base steps
-    damping_steps: float = 300.0
-    #: relaxation is checked every chunk_steps (each run's set-up kicks the servo walls,
-    #: so a chunk must span many damping times); a stage gives up after max_stage_steps,
+    #: viscous damping time constant while relaxing (s): about the inertial time
+    #: d sqrt(rho / P) of a grain at 0.1 MPa (and 300 Rayleigh steps at E = 1 GPa). In
+    #: Rayleigh steps it made a 100 GPa packing so overdamped that it crept for 10^6 steps.
+    damping_time_s: float = 1.5e-4
+    #: relaxation is checked every chunk_steps; a stage gives up after max_stage_steps,
     #: plus, for the first stage, the time a wall needs to cross the box approach_crossings
     #: times at vel_max (loose spheres pushed ahead of it slow it to about half of vel_max,
     #: and it travels about L / 2)
@@ -83,7 +84,7 @@ class DemConfig:
         if list(self.pressures_pa) != sorted(self.pressures_pa):
             raise UserError(f"pressures_pa must increase (one run loads in stages): {self.pressures_pa}")
         for name in ("n_particles", "radius_m", "density_kg_m3", "youngs_modulus_pa", "box_edge_m",
-                     "timestep_safety", "chunk_steps", "max_stage_steps"):
+                     "timestep_safety", "chunk_steps", "max_stage_steps", "damping_time_s"):
             if not getattr(self, name) > 0:
                 raise UserError(f"{name} must be positive, got {getattr(self, name)}")
         if self.size_ratio < 1.0:
@@ -144,9 +145,9 @@ class DemConfig:
 
     @property
     def damping_kg_s(self) -> float:
-        """fix viscous gamma giving the smallest sphere a time constant of damping_steps base steps."""
+        """fix viscous gamma giving the smallest sphere the damping time constant damping_time_s."""
         mass = self.density_kg_m3 * 4.0 / 3.0 * math.pi * self.radius_m**3
-        return mass / (self.damping_steps * self.base_timestep_s)
+        return mass / self.damping_time_s
 
     @property
     def liggghts_seeds(self) -> tuple[int, int, int, int]:

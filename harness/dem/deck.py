@@ -103,6 +103,16 @@ def _servo_lines(cfg: DemConfig) -> tuple[str, str, str, str]:
     return "\n".join(fixes), "\n".join(variables), " ".join(thermo), " ".join(prints)
 
 
+#: servo gain while a stage settles: the walls stay put (LIGGGHTS refuses kp = ki = kd = 0)
+HOLD_KP = 1e-12
+
+
+def _set_gain(cfg: DemConfig, kp: float, quoted: bool = False) -> str:
+    """fix_modify lines setting every servo wall's kp (one quoted argument each for an ``if``)."""
+    lines = [f"fix_modify {w} servo/ctrlParam {kp:.6e} 0 0" for w in servo_walls(cfg.geometry)]
+    return " ".join(f'"{line}"' for line in lines) if quoted else "\n".join(lines)
+
+
 def render(cfg: DemConfig, run_dir: Path) -> Path:
     """Write the deck and wall meshes of ``cfg`` into ``run_dir``; return the deck path."""
     run_dir.mkdir(parents=True, exist_ok=True)
@@ -128,8 +138,8 @@ def render(cfg: DemConfig, run_dir: Path) -> Path:
             wall_columns=" ".join(f"c_wgl[{i}]" for i in range(1, WALL_COLUMNS + 1)),
             wall_format=" ".join([FLOAT] * 6 + ["%.0f"] * 3 + [FLOAT] * 3),
             walls_print=walls_print, settle_steps=cfg.steps(cfg.settle_steps, p),
-            servo_gentle=" ".join(f'"fix_modify {w} servo/ctrlParam {cfg.relax_kp(p):.6e} 0 0"'
-                                  for w in servo_walls(cfg.geometry)),
+            servo_gentle=_set_gain(cfg, cfg.relax_kp(p), quoted=True),
+            servo_full=_set_gain(cfg, cfg.servo_kp), servo_hold=_set_gain(cfg, HOLD_KP),
         ))
     r_large = cfg.radius_m * cfg.size_ratio
     mono = cfg.size_ratio == 1.0
