@@ -69,6 +69,29 @@ def _friction(blocks: _Blocks, problem: Problem) -> None:
         blocks.add(blocks.pad(G, 0), np.zeros(G.shape[0]), clarabel.NonnegativeConeT(G.shape[0]))
 
 
+def _residual_equalities(blocks: _Blocks, problem: Problem, off1: int, off2: int) -> None:
+    """"aux" rows: r1 = A_eq x at off1 (or A_eq x = 0 for method 1), r2 = A_st x - b at off2."""
+    import clarabel
+
+    A1, A2 = problem.A_eq, problem.A_st
+    m1, m2 = A1.shape[0], A2.shape[0]
+    if problem.method == 1:
+        blocks.add(blocks.pad(A1, 0), np.zeros(m1), clarabel.ZeroConeT(m1))
+    else:
+        blocks.add(blocks.pad(A1, 0) - blocks.pad(sp.identity(m1, format="csr"), off1), np.zeros(m1),
+                   clarabel.ZeroConeT(m1))
+    blocks.add(blocks.pad(A2, 0) - blocks.pad(sp.identity(m2, format="csr"), off2), problem.b,
+               clarabel.ZeroConeT(m2))
+
+
+def _norm_cone(blocks: _Blocks, t: int, M: sp.spmatrix, c: np.ndarray) -> None:
+    """Second-order cone z[t] >= |M z - c| (M already padded to all of z)."""
+    import clarabel
+
+    e = sp.csr_matrix(([-1.0], ([0], [t])), shape=(1, blocks.n_z))
+    blocks.add(sp.vstack([e, -M]), np.concatenate([[0.0], -c]), clarabel.SecondOrderConeT(1 + M.shape[0]))
+
+
 def build(problem: Problem, formulation: str = "aux"):
     """Clarabel standard form (P, q, A, b, cones, n_z): min z'Pz/2 + q'z, b - A z in K.
     z starts with the n_u unknowns x. "aux" adds residual variables r1 = A_eq x,
@@ -81,10 +104,12 @@ def build(problem: Problem, formulation: str = "aux"):
     A1, A2, b = problem.A_eq, problem.A_st, problem.b
     lam = problem.lam
     hard_eq = problem.method == 1
-    I1, I2 = sp.identity(m1, format="csr"), sp.identity(m2, format="csr")
+    direct = formulation == "direct" and problem.norm != 1  # the 1-norm needs its epigraph variables
+    # aux layout: x, then r1 (absent for method 1), then r2
+    off1, off2 = n_u, n_u + (0 if hard_eq else m1)
 
     if problem.objective == "squared":
-        if formulation == "direct":
+        if direct:
             n_z = n_u
             H = 2.0 * (A2.T @ A2)
             if not hard_eq:
@@ -95,26 +120,17 @@ def build(problem: Problem, formulation: str = "aux"):
             if hard_eq:
                 blocks.add(blocks.pad(A1, 0), np.zeros(m1), clarabel.ZeroConeT(m1))
         else:
-            off1 = n_u
-            off2 = n_u + (0 if hard_eq else m1)
             n_z = off2 + m2
             diag = np.zeros(n_z)
             diag[off2:] = 2.0
-            if not hard_eq:
-                diag[off1:off2] = 2.0 * lam
+            diag[off1:off2] = 2.0 * lam
             P = sp.diags(diag, format="csc")
             q = np.zeros(n_z)
             blocks = _Blocks(n_z)
-            if hard_eq:
-                blocks.add(blocks.pad(A1, 0), np.zeros(m1), clarabel.ZeroConeT(m1))
-            else:
-                blocks.add(blocks.pad(A1, 0) - blocks.pad(I1, off1), np.zeros(m1),
-                           clarabel.ZeroConeT(m1))
-            blocks.add(blocks.pad(A2, 0) - blocks.pad(I2, off2), b, clarabel.ZeroConeT(m2))
+            _residual_equalities(blocks, problem, off1, off2)
     elif problem.norm == 1:
         # epigraph variables w >= |r| elementwise
-        off1 = n_u
-        off2 = n_u + (0 if hard_eq else m1)
+        I1, I2 = sp.identity(m1, format="csr"), sp.identity(m2, format="csr")
         n_z = off2 + m2
         q = np.zeros(n_z)
         q[off2:] = 1.0
@@ -130,47 +146,25 @@ def build(problem: Problem, formulation: str = "aux"):
         G = sp.vstack([blocks.pad(A2, 0) - blocks.pad(I2, off2),
                        -blocks.pad(A2, 0) - blocks.pad(I2, off2)])
         blocks.add(G, np.concatenate([b, -b]), clarabel.NonnegativeConeT(2 * m2))
-    else:  # sum of 2-norms: epigraph scalars t1 >= ||r1||, t2 >= ||r2||
-        if formulation == "direct":
-            t1 = n_u
-            t2 = n_u + (0 if hard_eq else 1)
-            n_z = t2 + 1
-            q = np.zeros(n_z)
-            q[t2] = 1.0
-            blocks = _Blocks(n_z)
+    else:  # sum of 2-norms: epigraph scalars t1 >= |r1|, t2 >= |r2|
+        first_t = n_u if direct else off2 + m2
+        t1, t2 = first_t, first_t + (0 if hard_eq else 1)
+        n_z = t2 + 1
+        q = np.zeros(n_z)
+        q[t2] = 1.0
+        blocks = _Blocks(n_z)
+        if direct:
             if hard_eq:
                 blocks.add(blocks.pad(A1, 0), np.zeros(m1), clarabel.ZeroConeT(m1))
-            else:
-                q[t1] = lam
-                e = sp.csr_matrix(([-1.0], ([0], [t1])), shape=(1, n_z))
-                blocks.add(sp.vstack([e, -blocks.pad(A1, 0)]), np.zeros(1 + m1),
-                           clarabel.SecondOrderConeT(1 + m1))
-            e = sp.csr_matrix(([-1.0], ([0], [t2])), shape=(1, n_z))
-            blocks.add(sp.vstack([e, -blocks.pad(A2, 0)]), np.concatenate([[0.0], -b]),
-                       clarabel.SecondOrderConeT(1 + m2))
+            r1, r2, c2 = blocks.pad(A1, 0), blocks.pad(A2, 0), b
         else:
-            off1 = n_u
-            off2 = n_u + (0 if hard_eq else m1)
-            t1 = off2 + m2
-            t2 = t1 + (0 if hard_eq else 1)
-            n_z = t2 + 1
-            q = np.zeros(n_z)
-            q[t2] = 1.0
-            blocks = _Blocks(n_z)
-            if hard_eq:
-                blocks.add(blocks.pad(A1, 0), np.zeros(m1), clarabel.ZeroConeT(m1))
-            else:
-                q[t1] = lam
-                blocks.add(blocks.pad(A1, 0) - blocks.pad(I1, off1), np.zeros(m1),
-                           clarabel.ZeroConeT(m1))
-            blocks.add(blocks.pad(A2, 0) - blocks.pad(I2, off2), b, clarabel.ZeroConeT(m2))
-            if not hard_eq:
-                G = sp.vstack([sp.csr_matrix(([-1.0], ([0], [t1])), shape=(1, n_z)),
-                               -blocks.pad(I1, off1)])
-                blocks.add(G, np.zeros(1 + m1), clarabel.SecondOrderConeT(1 + m1))
-            G = sp.vstack([sp.csr_matrix(([-1.0], ([0], [t2])), shape=(1, n_z)),
-                           -blocks.pad(I2, off2)])
-            blocks.add(G, np.zeros(1 + m2), clarabel.SecondOrderConeT(1 + m2))
+            _residual_equalities(blocks, problem, off1, off2)
+            r1 = blocks.pad(sp.identity(m1, format="csr"), off1)
+            r2, c2 = blocks.pad(sp.identity(m2, format="csr"), off2), np.zeros(m2)
+        if not hard_eq:
+            q[t1] = lam
+            _norm_cone(blocks, t1, r1, np.zeros(m1))
+        _norm_cone(blocks, t2, r2, c2)
         P = sp.csc_matrix((n_z, n_z))
     _friction(blocks, problem)
     A, h = blocks.matrices()
