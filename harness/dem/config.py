@@ -56,6 +56,10 @@ class DemConfig:
     #: once a stage's servo error is below 0.5, a wall moves per step by at most this fraction of
     #: the Hertz overlap scale R (P/E)^(2/3) (see relax_kp); above it a stiff packing's wall chatters
     servo_step_overlap: float = 0.05
+    #: ... and a wall's speed change per step changes the viscous part of its contact forces
+    #: by at most this fraction of the target (see relax_kp); above 1 the wall oscillates
+    #: from step to step at twice the target force (seen at E = 500 GPa, 0.1 MPa)
+    servo_damping_gain: float = 0.3
     #: Step counts below are in base steps (safety x Rayleigh time): a stage with a smaller
     #: step runs proportionally more steps, so its physical times are the same.
     #: viscous damping time constant while relaxing (s): about the inertial time
@@ -87,6 +91,8 @@ class DemConfig:
                      "timestep_safety", "chunk_steps", "max_stage_steps", "damping_time_s"):
             if not getattr(self, name) > 0:
                 raise UserError(f"{name} must be positive, got {getattr(self, name)}")
+        if not 0.0 < self.restitution <= 1.0:
+            raise UserError(f"restitution must be in (0, 1], got {self.restitution}")
         if self.size_ratio < 1.0:
             raise UserError(f"size_ratio must be >= 1 (large / small radius), got {self.size_ratio}")
         object.__setattr__(self, "pressures_pa", tuple(float(p) for p in self.pressures_pa))
@@ -127,7 +133,27 @@ class DemConfig:
         """
         overlap = self.radius_m * (pressure_pa / self.youngs_modulus_pa) ** (2.0 / 3.0)
         per_step = self.vel_max_m_s * self.timestep_s(pressure_pa)
-        return self.servo_kp * min(1.0, self.servo_step_overlap * overlap / per_step)
+        # The viscous part of a Hertz wall contact, gamma_n v, follows the wall speed at once:
+        # v = vel_max kp err feeds the force error back within one step with the gain
+        # gamma_n vel_max kp / f_c, for a wall contact force f_c ~ P (2R)^2.
+        f_c = pressure_pa * (2.0 * self.radius_m) ** 2
+        feedback = self.wall_damping_kg_s(f_c) * self.vel_max_m_s / f_c
+        damping_bound = self.servo_damping_gain / feedback if feedback > 0 else math.inf
+        return self.servo_kp * min(1.0, self.servo_step_overlap * overlap / per_step, damping_bound)
+
+    def wall_damping_kg_s(self, force_n: float) -> float:
+        """LIGGGHTS's Hertz normal damping gamma_n of a sphere on a wall carrying ``force_n``.
+
+        gamma_n = 2 sqrt(5/6) |beta| sqrt(S_n m), beta = ln e / sqrt(ln^2 e + pi^2),
+        S_n = 2 Y* sqrt(R delta), force = 4/3 Y* sqrt(R) delta^(3/2), 1/Y* = 2 (1 - nu^2) / E.
+        """
+        y_eff = self.youngs_modulus_pa / (2.0 * (1.0 - self.poisson_ratio**2))
+        delta = (force_n / (4.0 / 3.0 * y_eff * math.sqrt(self.radius_m))) ** (2.0 / 3.0)
+        s_n = 2.0 * y_eff * math.sqrt(self.radius_m * delta)
+        mass = self.density_kg_m3 * 4.0 / 3.0 * math.pi * self.radius_m**3
+        log_e = math.log(self.restitution)
+        beta = abs(log_e) / math.sqrt(log_e**2 + math.pi**2)
+        return 2.0 * math.sqrt(5.0 / 6.0) * beta * math.sqrt(s_n * mass)
 
     @property
     def approach_chunks(self) -> int:

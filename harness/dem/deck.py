@@ -100,9 +100,18 @@ def _servo_lines(cfg: DemConfig) -> tuple[str, str, str, str]:
         thermo += [f"v_pos_{name}", f"v_fw_{name}"]
         prints.append(f"{name}=${{pos_{name}}},${{fw_{name}}}")
     variables.append(f"variable ferr equal {'+'.join(errors)}")
+    # the same error from wall forces averaged over the last AVERAGE_STEPS steps: a wall caught
+    # in a step-to-step oscillation has a large instantaneous error but the right mean force
+    variables.append(f"fix fwave all ave/time 1 {AVERAGE_STEPS} {AVERAGE_STEPS} "
+                     + " ".join(f"v_fw_{n}" for n in servos))
+    mean = ["f_fwave"] if len(servos) == 1 else [f"f_fwave[{i + 1}]" for i in range(len(servos))]
+    variables.append("variable ferr_ave equal " + "+".join(
+        f"abs({m}+v_target_{n})/(v_P*v_area_{n})" for m, n in zip(mean, servos)))
     return "\n".join(fixes), "\n".join(variables), " ".join(thermo), " ".join(prints)
 
 
+#: steps over which the wall forces are averaged for the switch to the gentle servo gain
+AVERAGE_STEPS = 10
 #: servo gain while a stage settles: the walls stay put (LIGGGHTS refuses kp = ki = kd = 0)
 HOLD_KP = 1e-12
 
@@ -139,7 +148,8 @@ def render(cfg: DemConfig, run_dir: Path) -> Path:
             wall_format=" ".join([FLOAT] * 6 + ["%.0f"] * 3 + [FLOAT] * 3),
             walls_print=walls_print, settle_steps=cfg.steps(cfg.settle_steps, p),
             servo_gentle=_set_gain(cfg, cfg.relax_kp(p), quoted=True),
-            servo_full=_set_gain(cfg, cfg.servo_kp), servo_hold=_set_gain(cfg, HOLD_KP),
+            servo_start=_set_gain(cfg, cfg.servo_kp if k == 0 else cfg.relax_kp(p)),
+            servo_hold=_set_gain(cfg, HOLD_KP),
         ))
     r_large = cfg.radius_m * cfg.size_ratio
     mono = cfg.size_ratio == 1.0
