@@ -45,12 +45,29 @@ def test_servo_gain_near_target_bounds_the_wall_step():
     # the paper's packing keeps the full gain at every pressure of the grid
     soft = DemConfig(pressures_pa=(1e5, 5e5, 1e6, 1e7, 5e7))
     assert all(soft.relax_kp(p) == 1.0 for p in soft.pressures_pa)
-    # a 500x stiffer one: the wall moves per step by servo_step_overlap of the overlap scale
-    stiff = DemConfig(youngs_modulus_pa=5e11)
+    # a 500x stiffer, nearly elastic one (little contact damping): the wall moves per step
+    # by servo_step_overlap of the overlap scale
+    stiff = DemConfig(youngs_modulus_pa=5e11, restitution=0.9)
     kp = stiff.relax_kp(1e5)
     assert kp < 0.5
     per_step = stiff.vel_max_m_s * kp * stiff.timestep_s(1e5)
     assert per_step == pytest.approx(stiff.servo_step_overlap * stiff.radius_m * (1e5 / 5e11) ** (2 / 3))
+
+
+def test_servo_gain_bounds_the_damping_feedback(tmp_path):
+    # at E = 500 GPa, 0.1 MPa the full gain fed the wall-contact damping back with a gain > 1
+    cfg = DemConfig(youngs_modulus_pa=5e11, pressures_pa=(1e5, 5e5))
+    f_c = 1e5 * (2 * cfg.radius_m) ** 2
+    full = cfg.wall_damping_kg_s(f_c) * cfg.vel_max_m_s / f_c
+    assert full > 1.0
+    assert full * cfg.relax_kp(1e5) == pytest.approx(cfg.servo_damping_gain)
+    # the Hertz damping grows with the overlap: a larger force, a larger gamma_n
+    assert cfg.wall_damping_kg_s(10 * f_c) > cfg.wall_damping_kg_s(f_c)
+    deck = render(cfg, tmp_path).read_text()
+    assert 'if "${ferr_ave} < 0.5"' in deck and "fix fwave all ave/time 1 10 10 v_fw_zhi" in deck
+    # the second stage starts at its gentle gain, the first at the full one
+    assert f"fix_modify zhi servo/ctrlParam {cfg.relax_kp(5e5):.6e} 0 0\nvariable chunk1" in deck
+    assert f"fix_modify zhi servo/ctrlParam {cfg.servo_kp:.6e} 0 0\nvariable chunk0" in deck
 
 
 def test_first_stage_has_time_for_the_approach(tmp_path):
