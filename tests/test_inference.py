@@ -16,6 +16,7 @@ from harness.errors import UserError
 
 from .synthetic import lattice_packing
 
+REPO = Path(__file__).parents[1]
 DATASETS = sorted(p for p in (Path(__file__).parents[1] / "datasets").glob("*/") if
                   (p / "dataset.json").is_file())
 
@@ -51,10 +52,33 @@ def test_exact_recovery_on_shipped_datasets(folder):
     from harness.operators import stresses_from_forces
 
     ds = ds.replace(stress_pa=stresses_from_forces(ds, ds.force_n))  # exact stresses
-    # default tolerance (1e-8): at 1e-10 Clarabel stops AlmostSolved on these zero-optimum problems
-    result = infer(ds, InferenceSettings())
+    pb = build_problem(ds)
+    if pb.n_unknowns > pb.n_equations:
+        pytest.skip(f"{pb.n_unknowns} unknowns > {pb.n_equations} equations: exact stresses do not pin "
+                    "the forces (see test_exact_stresses_do_not_pin_an_underdetermined_packing)")
+    # tolerance 1e-7: at 1e-8 Clarabel stops AlmostSolved on some of these zero-optimum problems
+    # (triaxial E = 10 GPa, 1 and 50 MPa), at 1e-10 on most
+    result = infer(ds, InferenceSettings(tol=1e-7))
     assert result.solution.status == "optimal"
     assert rel(result.forces_n, ds.force_n) < 1e-5
+
+
+@pytest.mark.skipif(not (REPO / "datasets" / "triaxial_E1GPa_P50MPa").is_dir(), reason="dataset not shipped")
+def test_exact_stresses_do_not_pin_an_underdetermined_packing():
+    # at P/E = 0.05 the triaxial packing has 8.8 contacts per particle: 7609 unknowns for
+    # 7092 equations. Another force set satisfies every equation as well as f_GT does.
+    from harness.operators import stresses_from_forces
+
+    ds = Dataset.load(REPO / "datasets" / "triaxial_E1GPa_P50MPa")
+    ds = ds.replace(stress_pa=stresses_from_forces(ds, ds.force_n))
+    pb = build_problem(ds)
+    assert pb.n_unknowns > pb.n_equations
+    result = infer(ds, InferenceSettings(objective="squared"))
+    assert result.solution.status == "optimal"
+    # both residuals within the solver's tolerance of |b|, yet forces 4 % away from f_GT
+    scale = pb.force_scale_n * pb.length_scale_m * np.linalg.norm(pb.b)
+    assert max(pb.residual_norms(pb.unknowns(result.forces_n))) < 1e-4 * scale
+    assert rel(result.forces_n, ds.force_n) > 1e-2
 
 
 def test_frictionless_contacts_carry_only_a_normal_force(packing):
