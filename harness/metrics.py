@@ -78,10 +78,17 @@ def stress_errors(inferred_pa: np.ndarray, truth_pa: np.ndarray,
     return {c: float(e) for c, e in zip(VOIGT, err)}
 
 
+#: a true force below this fraction of <|f_GT|> has no defined direction: the contact
+#: barely touches (a relaxed LIGGGHTS packing has ~1 % of them, at 1e-14 <|f_GT|>), and
+#: any solver answers there with a force of its tolerance's size in a random direction
+ZERO_FORCE_FRACTION = 1e-6
+
+
 @dataclass(frozen=True)
 class ForceErrors:
     """Force errors over one set of contacts. f_e and f_n_e are normalised by <|f_GT|>
-    (fractions); theta_e in degrees; f_se, f_n_se signed means normalised likewise."""
+    (fractions); theta_e in degrees, over the contacts whose true force is at least
+    ZERO_FORCE_FRACTION <|f_GT|>; f_se, f_n_se signed means normalised likewise."""
 
     n_contacts: int
     f_e: float
@@ -109,14 +116,15 @@ def force_errors(
         return ForceErrors(0, np.nan, np.nan, np.nan, np.nan, np.nan)
     fse = magnitude_errors(f[m], g[m])
     fnse = normal_errors(f[m], g[m], np.asarray(normals, float)[m])
-    theta = angle_errors_deg(f[m], g[m])
+    oriented = np.linalg.norm(g[m], axis=1) >= ZERO_FORCE_FRACTION * mean_force_n
+    theta = angle_errors_deg(f[m][oriented], g[m][oriented])
     return ForceErrors(
         n_contacts=int(m.sum()),
         f_e=float(np.abs(fse).mean() / mean_force_n),
         f_se=float(fse.mean() / mean_force_n),
         f_n_e=float(np.abs(fnse).mean() / mean_force_n),
         f_n_se=float(fnse.mean() / mean_force_n),
-        theta_e=float(theta.mean()),
+        theta_e=float(theta.mean()) if len(theta) else np.nan,
     )
 
 

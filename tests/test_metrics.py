@@ -33,6 +33,16 @@ def test_angles_and_zero_forces():
     assert np.isfinite(angle_errors_deg([[1, 1e-9, 0]], [[1 + 1e-16, 0, 0]])).all()
 
 
+def test_barely_touching_contacts_have_no_orientation_error():
+    # a true force of 1e-14 <|f_GT|> (a barely touching pair) inferred at the solver's
+    # tolerance in another direction: left out of theta_e, but counted in f_e
+    g = np.array([[0, 0, 1.0], [0, 0, 1.0], [1e-14, 0, 0]])
+    f = np.array([[0, 0, 1.0], [0, 1.0, 1.0], [0, 1e-9, 0]])
+    e = force_errors(f, g, g / np.linalg.norm(g, axis=1)[:, None])
+    assert e.theta_e == pytest.approx(45 / 2)
+    assert e.n_contacts == 3 and e.f_e == pytest.approx((2**0.5 - 1 + 1e-9 - 1e-14) / 3 / ((2 + 1e-14) / 3))
+
+
 def test_mask_and_classes():
     f = TRUE * 1.1
     mask = np.array([True, True, True, False])
