@@ -158,7 +158,16 @@ def test_cli_json_and_csv(packing, tmp_path, capsys):
     table = pd.read_csv(out)
     assert len(table) == packing.n_contacts and list(table.columns[-3:]) == ["fx", "fy", "fz"]
     assert main(["infer", str(tmp_path / "missing"), "--json"]) == 2
-    assert "not a dataset folder" in capsys.readouterr().err
+    assert "not a dataset folder nor a shipped dataset name" in capsys.readouterr().err
+
+
+@pytest.mark.skipif(not (REPO / "datasets" / "uniaxial_E1GPa_P0.1MPa").is_dir(), reason="dataset not shipped")
+def test_cli_takes_a_shipped_dataset_name(capsys):
+    from harness.cli import main
+
+    assert main(["infer", "uniaxial_E1GPa_P0.1MPa", "--json"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert report["status"] == "optimal" and report["f_e"] < 1e-5
 
 
 @pytest.fixture(scope="module")

@@ -156,3 +156,20 @@ def test_validation_grid_mode_on_a_tiny_grid(tmp_path, small):
     for name in ("validation.csv", "validation.md", "validation.png", "validation_provenance.json",
                  "regression.json", "points.csv"):
         assert (out / name).is_file(), name
+
+
+@pytest.mark.skipif(not (Path(__file__).parents[1] / "datasets" / "uniaxial_E1GPa_P50MPa").is_dir(),
+                    reason="dataset not shipped")
+def test_export_of_deep_overlaps_reads_back(tmp_path):
+    # at 50 MPa and E = 1 GPa a wall contact point sits 0.62 radii inside its sphere,
+    # beyond the reader's default tolerance: the export writes a tolerance that covers it
+    from harness.dataset import Dataset
+    from harness.measured.config import DEFAULT_POINT_TOLERANCE
+    from harness.measured.export import export_measured
+    from harness.measured.reader import read_measured
+
+    ds = Dataset.load(Path(__file__).parents[1] / "datasets" / "uniaxial_E1GPa_P50MPa")
+    folder = export_measured(ds, tmp_path / "deep")
+    assert "contact_point_tolerance = " in (folder / "measured.toml").read_text()
+    assert read_measured(folder).dataset.n_contacts == ds.n_contacts
+    assert DEFAULT_POINT_TOLERANCE < 0.6

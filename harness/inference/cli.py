@@ -19,7 +19,7 @@ from .api import InferenceSettings, infer
 def register(subparsers) -> None:
     p = subparsers.add_parser("infer", help="infer contact forces from particle stresses",
                               description=__doc__)
-    p.add_argument("dataset", metavar="DATASET", help="dataset folder (Dataset.load)")
+    p.add_argument("dataset", metavar="DATASET", help="dataset folder, or the name of a shipped dataset")
     p.add_argument("--method", type=int, choices=(1, 2, 3), default=3)
     p.add_argument("--norm", type=int, choices=(1, 2), default=2, help="norm j of Eq. 12")
     p.add_argument("--lambda", dest="lam", type=float, default=None,
@@ -50,7 +50,10 @@ def _clean(obj):
 def run(args: argparse.Namespace) -> int:
     from ..perturbations import add_stress_noise
 
-    ds = Dataset.load(args.dataset)
+    from ..dataset_cli import resolve_dataset
+
+    folder = Path(args.dataset)
+    ds = Dataset.load(folder if folder.is_dir() else resolve_dataset(args.dataset))
     if args.stress_noise:
         if args.stress_noise < 0:
             raise UserError("--stress-noise must be >= 0")

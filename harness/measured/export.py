@@ -14,7 +14,7 @@ import pandas as pd
 
 from ..dataset import STRESS_COLUMNS, Dataset
 from ..perturbations import NOISE_DIAGONAL, NOISE_OFF_DIAGONAL
-from .config import CONFIG_NAME, MeasuredConfig, config_toml
+from .config import CONFIG_NAME, DEFAULT_POINT_TOLERANCE, MeasuredConfig, config_toml
 from .errors import MeasuredDataError
 from .reader import FORMATS
 from .units import unit_factor
@@ -69,15 +69,35 @@ def export_measured(ds: Dataset, folder: str | Path, *, fmt: str = "csv", length
             frame.to_parquet(folder / f"{stem}.parquet", index=False)
 
     e = ds.youngs_modulus_pa
+    # DEM overlaps grow with P/E (a wall contact point sits 0.3 radii inside a sphere at
+    # 10 MPa and E = 1 GPa): the exported tolerance covers the data's own contact points
+    tolerance = max(DEFAULT_POINT_TOLERANCE, 1.05 * _largest_surface_gap(ds))
     cfg = MeasuredConfig(
         length_unit=length_unit, stress_unit=stress_unit, length_unit_m=L, stress_unit_pa=S,
         youngs_modulus_pa=e, friction_pp=mu_pp, friction_pw=mu_pw if wall.any() or "friction_pw" in materials else None,
         poisson_ratio=materials.get("poisson_ratio"),
         stress_noise_sd_pa=(noise_fraction[0] * e, noise_fraction[1] * e),
         name=name if name is not None else str(ds.meta.get("name") or folder.name), description=description,
+        contact_point_tolerance=tolerance,
     )
     (folder / CONFIG_NAME).write_text(config_toml(cfg))
     return folder
+
+
+def _largest_surface_gap(ds: Dataset) -> float:
+    """Largest distance of a contact point from either body's surface, in radii of p (as the reader checks)."""
+    if not ds.n_contacts:
+        return 0.0
+    x, p, wall = ds.contact_point_m, ds.contact_p, ds.is_wall_contact
+    r_p = ds.radius_m[p]
+    gap_p = np.abs(np.linalg.norm(x - ds.centre_m[p], axis=1) - r_p) / r_p
+    q = np.where(wall, 0, ds.contact_q)
+    gap_q = np.abs(np.linalg.norm(x - ds.centre_m[q], axis=1) - ds.radius_m[q]) / ds.radius_m[q]
+    if wall.any():
+        w = np.where(wall, ds.contact_wall, 0)
+        plane = np.abs(np.einsum("ij,ij->i", x - ds.wall_point_m[w], ds.wall_normal[w])) / r_p
+        gap_q = np.where(wall, plane, gap_q)
+    return float(max(gap_p.max(), gap_q.max()))
 
 
 def _mode(values: np.ndarray, default: float) -> float:

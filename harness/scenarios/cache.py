@@ -34,8 +34,9 @@ CACHE_FORMAT = 1
 REPO = Path(__file__).resolve().parents[2]
 DEFAULT_CACHE = REPO / ".cache" / "points"
 #: harness source that computes a point with the default evaluator (files or folders)
-SOURCE_FILES = ("conventions.py", "dataset.py", "operators.py", "perturbations.py", "metrics.py", "inference",
-                "scenarios/evaluate.py", "scenarios/inference_eval.py")
+SOURCE_FILES = ("conventions.py", "dataset.py", "operators.py", "perturbations.py", "metrics.py",
+                "inference/__init__.py", "inference/api.py", "inference/problem.py", "inference/solution.py",
+                "inference/solvers", "scenarios/evaluate.py", "scenarios/inference_eval.py")
 _STALE_TMP_S = 3600.0
 
 
