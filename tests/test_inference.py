@@ -81,6 +81,16 @@ def test_exact_stresses_do_not_pin_an_underdetermined_packing():
     assert rel(result.forces_n, ds.force_n) > 1e-2
 
 
+@pytest.mark.skipif(not (REPO / "datasets" / "triaxial_E1GPa_P50MPa").is_dir(), reason="dataset not shipped")
+def test_cli_warns_when_the_forces_are_not_pinned(capsys):
+    from harness.cli import main
+
+    main(["infer", "triaxial_E1GPa_P50MPa", "--json", "--tol", "1e-7"])
+    captured = capsys.readouterr()
+    assert json.loads(captured.out)["underdetermined"] is True
+    assert "7609 unknowns > 7092 equations" in captured.err
+
+
 def test_frictionless_contacts_carry_only_a_normal_force(packing):
     pb = build_problem(packing)
     n_wall = int(packing.is_wall_contact.sum())

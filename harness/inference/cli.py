@@ -48,9 +48,8 @@ def _clean(obj):
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..perturbations import add_stress_noise
-
     from ..dataset_cli import resolve_dataset
+    from ..perturbations import add_stress_noise
 
     folder = Path(args.dataset)
     ds = Dataset.load(folder if folder.is_dir() else resolve_dataset(args.dataset))
@@ -65,6 +64,10 @@ def run(args: argparse.Namespace) -> int:
     summary = result.summary()
     summary["dataset"] = str(args.dataset)
     summary["stress_noise"] = {"scale": args.stress_noise, "seed": args.seed}
+    summary["underdetermined"] = summary["n_unknowns"] > summary["n_equations"]
+    if summary["underdetermined"]:
+        print(f"harness infer: warning: {summary['n_unknowns']} unknowns > {summary['n_equations']} equations: "
+              "even exact stresses do not pin these forces (many force sets fit equally well)", file=sys.stderr)
     if args.out is not None:
         f = result.forces_n
         table = pd.DataFrame({"p": ds.particle_id[ds.contact_p],
