@@ -16,7 +16,7 @@ from ..dataset import STRESS_COLUMNS, Dataset
 from ..perturbations import NOISE_DIAGONAL, NOISE_OFF_DIAGONAL
 from .config import CONFIG_NAME, DEFAULT_POINT_TOLERANCE, MeasuredConfig, config_toml
 from .errors import MeasuredDataError
-from .reader import FORMATS
+from .reader import FORMATS, surface_gaps
 from .units import unit_factor
 
 
@@ -85,19 +85,12 @@ def export_measured(ds: Dataset, folder: str | Path, *, fmt: str = "csv", length
 
 
 def _largest_surface_gap(ds: Dataset) -> float:
-    """Largest distance of a contact point from either body's surface, in radii of p (as the reader checks)."""
+    """Largest distance of a contact point from either body's surface, as the reader measures it."""
     if not ds.n_contacts:
         return 0.0
-    x, p, wall = ds.contact_point_m, ds.contact_p, ds.is_wall_contact
-    r_p = ds.radius_m[p]
-    gap_p = np.abs(np.linalg.norm(x - ds.centre_m[p], axis=1) - r_p) / r_p
-    q = np.where(wall, 0, ds.contact_q)
-    gap_q = np.abs(np.linalg.norm(x - ds.centre_m[q], axis=1) - ds.radius_m[q]) / ds.radius_m[q]
-    if wall.any():
-        w = np.where(wall, ds.contact_wall, 0)
-        plane = np.abs(np.einsum("ij,ij->i", x - ds.wall_point_m[w], ds.wall_normal[w])) / r_p
-        gap_q = np.where(wall, plane, gap_q)
-    return float(max(gap_p.max(), gap_q.max()))
+    gaps = surface_gaps(ds.contact_point_m, ds.centre_m, ds.radius_m, ds.contact_p, ds.contact_q,
+                        ds.is_wall_contact, ds.contact_wall, ds.wall_point_m, ds.wall_normal)
+    return float(max(g.max() for g in gaps))
 
 
 def _mode(values: np.ndarray, default: float) -> float:

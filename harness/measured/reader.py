@@ -180,6 +180,24 @@ def _unique_ids(table: _Table, values: pd.Series, what: str) -> None:
         table.fail(dup, f"duplicate {what} {_show(values.iloc[r])} (first at {place})")
 
 
+def surface_gaps(point: np.ndarray, centre: np.ndarray, radius: np.ndarray, p: np.ndarray, q: np.ndarray,
+                 is_wall: np.ndarray, wall: np.ndarray, wall_point: np.ndarray,
+                 wall_normal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Distances of contact points from the surface of body p and of body q (radii of p, of q).
+
+    For a wall contact (``is_wall``; ``wall`` indexes ``wall_point``/``wall_normal``) the
+    second distance is from the wall's plane, in radii of p.
+    """
+    gap_p = np.abs(np.linalg.norm(point - centre[p], axis=1) - radius[p]) / radius[p]
+    qq = np.where(is_wall, 0, q)
+    gap_q = np.abs(np.linalg.norm(point - centre[qq], axis=1) - radius[qq]) / radius[qq]
+    if is_wall.any():
+        ww = np.where(is_wall, wall, 0)
+        plane = np.abs(np.einsum("ij,ij->i", point - wall_point[ww], wall_normal[ww])) / radius[p]
+        gap_q = np.where(is_wall, plane, gap_q)
+    return gap_p, gap_q
+
+
 def read_measured(folder: str | Path) -> MeasuredData:
     """Read, check and convert a measured-data folder (docs/measured_data.md)."""
     folder = Path(folder)
@@ -299,15 +317,10 @@ def read_measured(folder: str | Path) -> MeasuredData:
 
     # contact points near both bodies' surfaces
     tol = cfg.contact_point_tolerance
-    gap_p = np.abs(np.linalg.norm(point - centre[p], axis=1) - radius[p]) / radius[p]
-    qq = np.where(is_wall, 0, q)
-    gap_q = np.abs(np.linalg.norm(point - centre[qq], axis=1) - radius[qq]) / radius[qq]
-    if len(wall_name):
-        ww = np.where(is_wall, w, 0)
-        plane = np.abs(np.einsum("ij,ij->i", point - wall_point[ww], wall_normal[ww])) / radius[p]
-        gap_q = np.where(is_wall, plane, gap_q)
-    elif is_wall.any():
+    if is_wall.any() and not len(wall_name):
         raise MeasuredDataError(f"{folder}: contacts with walls need a walls table (walls.csv or walls.parquet)")
+    gap_p, gap_q = surface_gaps(point, centre, radius, p, q, is_wall, w, wall_point, wall_normal)
+    qq = np.where(is_wall, 0, q)  # a particle index for every row (walls masked below)
     far_p, far_q = gap_p > tol, gap_q > tol
     ct.fail(far_p, lambda r: f"contact point is {gap_p[r]:.3g} radii from the surface of particle {pid[p[r]]} "
                              f"(tolerance {tol:g}; [validation] contact_point_tolerance)")
