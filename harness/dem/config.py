@@ -150,10 +150,9 @@ class DemConfig:
         y_eff = self.youngs_modulus_pa / (2.0 * (1.0 - self.poisson_ratio**2))
         delta = (force_n / (4.0 / 3.0 * y_eff * math.sqrt(self.radius_m))) ** (2.0 / 3.0)
         s_n = 2.0 * y_eff * math.sqrt(self.radius_m * delta)
-        mass = self.density_kg_m3 * 4.0 / 3.0 * math.pi * self.radius_m**3
         log_e = math.log(self.restitution)
         beta = abs(log_e) / math.sqrt(log_e**2 + math.pi**2)
-        return 2.0 * math.sqrt(5.0 / 6.0) * beta * math.sqrt(s_n * mass)
+        return 2.0 * math.sqrt(5.0 / 6.0) * beta * math.sqrt(s_n * self.small_sphere_mass_kg)
 
     @property
     def approach_chunks(self) -> int:
@@ -170,10 +169,13 @@ class DemConfig:
         return int(math.ceil(base_steps * self.base_timestep_s / self.timestep_s(pressure_pa)))
 
     @property
+    def small_sphere_mass_kg(self) -> float:
+        return self.density_kg_m3 * 4.0 / 3.0 * math.pi * self.radius_m**3
+
+    @property
     def damping_kg_s(self) -> float:
         """fix viscous gamma giving the smallest sphere the damping time constant damping_time_s."""
-        mass = self.density_kg_m3 * 4.0 / 3.0 * math.pi * self.radius_m**3
-        return mass / self.damping_time_s
+        return self.small_sphere_mass_kg / self.damping_time_s
 
     @property
     def liggghts_seeds(self) -> tuple[int, int, int, int]:

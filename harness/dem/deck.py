@@ -70,6 +70,11 @@ def stl_square(w: Wall, edge_m: float) -> str:
     return f"solid {w.name}\n{facet(a, b, c)}{facet(a, c, d)}endsolid {w.name}\n"
 
 
+def _force_error(force: str, wall_name: str) -> str:
+    """LIGGGHTS expression |force - target| / (P A) of a servo wall (the target is -P A)."""
+    return f"abs({force}+v_target_{wall_name})/(v_P*v_area_{wall_name})"
+
+
 def _servo_lines(cfg: DemConfig) -> tuple[str, str, str, str]:
     """(wall fixes, servo variables, thermo columns, end-of-stage print) of the geometry."""
     L = cfg.box_edge_m
@@ -96,7 +101,7 @@ def _servo_lines(cfg: DemConfig) -> tuple[str, str, str, str]:
         sides = [f"v_pos_{n}" if n in servos else f"{L:.12e}" for n in WALLS[1::2] if wall(n).axis != w.axis]
         variables.append(f"variable area_{name} equal {'*'.join(sides)}")
         variables.append(f"variable target_{name} equal -v_P*v_area_{name}")
-        errors.append(f"abs(v_fw_{name}+v_target_{name})/(v_P*v_area_{name})")
+        errors.append(_force_error(f"v_fw_{name}", name))
         thermo += [f"v_pos_{name}", f"v_fw_{name}"]
         prints.append(f"{name}=${{pos_{name}}},${{fw_{name}}}")
     variables.append(f"variable ferr equal {'+'.join(errors)}")
@@ -105,8 +110,7 @@ def _servo_lines(cfg: DemConfig) -> tuple[str, str, str, str]:
     variables.append(f"fix fwave all ave/time 1 {AVERAGE_STEPS} {AVERAGE_STEPS} "
                      + " ".join(f"v_fw_{n}" for n in servos))
     mean = ["f_fwave"] if len(servos) == 1 else [f"f_fwave[{i + 1}]" for i in range(len(servos))]
-    variables.append("variable ferr_ave equal " + "+".join(
-        f"abs({m}+v_target_{n})/(v_P*v_area_{n})" for m, n in zip(mean, servos)))
+    variables.append("variable ferr_ave equal " + "+".join(_force_error(m, n) for m, n in zip(mean, servos)))
     return "\n".join(fixes), "\n".join(variables), " ".join(thermo), " ".join(prints)
 
 
