@@ -21,19 +21,17 @@ def folder(tmp_path):
 
 
 def edit(folder: Path, table: str, fn) -> None:
+    """Rewrite folder/<table>.csv with fn(frame) (fn may edit the frame in place and return None)."""
     path = folder / f"{table}.csv"
     frame = pd.read_csv(path, dtype=str, keep_default_na=False)
-    frame = fn(frame) if fn(frame) is not None else frame
-    frame.to_csv(path, index=False)
+    edited = fn(frame)
+    (frame if edited is None else edited).to_csv(path, index=False)
 
 
 def setcell(folder, table, row, col, value):
     def fn(f):
         f.loc[row, col] = value
-        return f
-    path = folder / f"{table}.csv"
-    frame = pd.read_csv(path, dtype=str, keep_default_na=False)
-    fn(frame).to_csv(path, index=False)
+    edit(folder, table, fn)
 
 
 def toml_replace(folder, old, new):
@@ -41,6 +39,32 @@ def toml_replace(folder, old, new):
     text = p.read_text()
     assert old in text
     p.write_text(text.replace(old, new))
+
+
+# one broken cell each: (table, row, column, value, the message it must give)
+BROKEN_CELLS = {
+    "unknown_body": ("contacts", 4, "body2", "9999",
+                     r"contacts.csv, line 6 \(contact id '5'\): body2 = '9999' is neither a particle id nor a wall name"),
+    "duplicate_particle_id": ("particles", 5, "id", "1",
+                              r"particles.csv, line 7 \(particle id 1\): duplicate particle id 1 \(first at line 2\)"),
+    "non_integer_particle_id": ("particles", 2, "id", "3.5", r"line 4: particle id 3.5 is not an integer"),
+    "duplicate_contact_id": ("contacts", 9, "id", "3",
+                             r"contacts.csv, line 11 \(contact id '3'\): duplicate contact id '3'"),
+    "blank_outside_stress_columns": ("particles", 3, "x", "",
+                                     r"particles.csv, line 5 \(particle id 4\): column 'x': blank or NaN"),
+    "nan_in_contacts": ("contacts", 0, "nz", "nan",
+                        r"contacts.csv, line 2 \(contact id '1'\): column 'nz': blank or NaN"),
+    "infinite_value": ("particles", 1, "s33", "inf", r"line 3 \(particle id 2\): column 's33': infinite value"),
+    "non_numeric_cell": ("contacts", 7, "y", "1,5",
+                         r"contacts.csv, line 9 \(contact id '8'\): column 'y': '1,5' is not a number"),
+}
+
+
+@pytest.mark.parametrize("table, row, column, value, message", BROKEN_CELLS.values(), ids=BROKEN_CELLS.keys())
+def test_broken_cell(folder, table, row, column, value, message):
+    setcell(folder, table, row, column, value)
+    with pytest.raises(MeasuredDataError, match=message):
+        read_measured(folder)
 
 
 def test_example_reads(folder):
@@ -71,36 +95,10 @@ def test_misspelled_optional_column(folder):
         read_measured(folder)
 
 
-def test_unknown_body(folder):
-    setcell(folder, "contacts", 4, "body2", "9999")
-    with pytest.raises(MeasuredDataError, match=r"contacts.csv, line 6 \(contact id '5'\): body2 = '9999' is "
-                                               "neither a particle id nor a wall name"):
-        read_measured(folder)
-
-
 def test_unknown_wall_name_suggests(folder):
     wall_row = pd.read_csv(folder / "contacts.csv", dtype=str).query("body2 == 'zhi'").index[0]
     setcell(folder, "contacts", wall_row, "body2", "zhii")
     with pytest.raises(MeasuredDataError, match=r"body2 = 'zhii' is neither .* \(did you mean 'zhi'\?\)"):
-        read_measured(folder)
-
-
-def test_duplicate_particle_id(folder):
-    setcell(folder, "particles", 5, "id", "1")
-    with pytest.raises(MeasuredDataError, match=r"particles.csv, line 7 \(particle id 1\): duplicate particle id 1 "
-                                               r"\(first at line 2\)"):
-        read_measured(folder)
-
-
-def test_non_integer_particle_id(folder):
-    setcell(folder, "particles", 2, "id", "3.5")
-    with pytest.raises(MeasuredDataError, match=r"line 4: particle id 3.5 is not an integer"):
-        read_measured(folder)
-
-
-def test_duplicate_contact_id(folder):
-    setcell(folder, "contacts", 9, "id", "3")
-    with pytest.raises(MeasuredDataError, match=r"contacts.csv, line 11 \(contact id '3'\): duplicate contact id '3'"):
         read_measured(folder)
 
 
@@ -116,36 +114,11 @@ def test_duplicate_contact(folder):
         read_measured(folder)
 
 
-def test_blank_outside_stress_columns(folder):
-    setcell(folder, "particles", 3, "x", "")
-    with pytest.raises(MeasuredDataError, match=r"particles.csv, line 5 \(particle id 4\): column 'x': blank or NaN"):
-        read_measured(folder)
-
-
-def test_nan_in_contacts(folder):
-    setcell(folder, "contacts", 0, "nz", "nan")
-    with pytest.raises(MeasuredDataError, match=r"contacts.csv, line 2 \(contact id '1'\): column 'nz': blank or NaN"):
-        read_measured(folder)
-
-
 def test_blank_stress_is_missing(folder):
     setcell(folder, "particles", 0, "s11", "")
     md = read_measured(folder)
     assert np.isnan(md.dataset.stress_pa[0]).all() and md.n_missing_stresses == 9
     assert any("1 of the 6 stress components are blank" in w for w in md.warnings)
-
-
-def test_infinite_value(folder):
-    setcell(folder, "particles", 1, "s33", "inf")
-    with pytest.raises(MeasuredDataError, match=r"line 3 \(particle id 2\): column 's33': infinite value"):
-        read_measured(folder)
-
-
-def test_non_numeric_cell(folder):
-    setcell(folder, "contacts", 7, "y", "1,5")
-    with pytest.raises(MeasuredDataError, match=r"contacts.csv, line 9 \(contact id '8'\): column 'y': '1,5' is not "
-                                               "a number"):
-        read_measured(folder)
 
 
 def test_contact_point_far_from_surfaces(folder):
