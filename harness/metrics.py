@@ -62,6 +62,18 @@ def angle_errors_deg(inferred_n: np.ndarray, truth_n: np.ndarray) -> np.ndarray:
     return theta
 
 
+def directed_angle_errors_deg(inferred_n: np.ndarray, truth_n: np.ndarray,
+                              mean_force_n: float | None = None) -> np.ndarray:
+    """theta_e^a in degrees where both forces have a direction (see ``directed``), NaN
+    elsewhere: the per-contact form of theta_e, for PDFs and per-contact uncertainties.
+    ``mean_force_n`` defaults to the mean true magnitude."""
+    f, g = _arrays(inferred_n, truth_n)
+    if mean_force_n is None:
+        mean_force_n = float(np.linalg.norm(g, axis=1).mean()) if len(g) else np.nan
+    true_dir, inferred_dir = directed(f, g, mean_force_n)
+    return np.where(true_dir & inferred_dir, angle_errors_deg(f, g), np.nan)
+
+
 def stress_errors(inferred_pa: np.ndarray, truth_pa: np.ndarray,
                   particles: np.ndarray | None = None) -> dict[str, float]:
     """sigma^e_ij = sum_p |sigma^GT_ij - sigma_ij| / sum_p |sigma^GT_ij| per Voigt
@@ -82,13 +94,20 @@ def stress_errors(inferred_pa: np.ndarray, truth_pa: np.ndarray,
 #: barely touches (a relaxed LIGGGHTS packing has ~1 % of them, at 1e-14 <|f_GT|>), and
 #: any solver answers there with a force of its tolerance's size in a random direction
 ZERO_FORCE_FRACTION = 1e-6
+#: an inferred force below this fraction of <|f_GT|> sits at the cone apex: under noise the
+#: sum-of-norms optimum zeroes a few percent of the contacts exactly, and the direction of
+#: such a zero vector is whatever the solver's last iterate left (spec section 7)
+ZEROED_FORCE_FRACTION = 1e-4
 
 
 @dataclass(frozen=True)
 class ForceErrors:
     """Force errors over one set of contacts. f_e and f_n_e are normalised by <|f_GT|>
-    (fractions); theta_e in degrees, over the contacts whose true force is at least
-    ZERO_FORCE_FRACTION <|f_GT|>; f_se, f_n_se signed means normalised likewise."""
+    (fractions, over every contact); f_se, f_n_se signed means normalised likewise.
+    theta_e in degrees, over the contacts where both forces have a direction (true
+    > ZERO_FORCE_FRACTION <|f_GT|>, inferred > ZEROED_FORCE_FRACTION <|f_GT|>);
+    zeroed_fraction: the fraction of contacts with a true force whose inferred force is
+    below ZEROED_FORCE_FRACTION <|f_GT|> (left out of theta_e, kept in f_e)."""
 
     n_contacts: int
     f_e: float
@@ -96,6 +115,7 @@ class ForceErrors:
     f_n_e: float
     f_n_se: float
     theta_e: float
+    zeroed_fraction: float
 
 
 def force_errors(
@@ -113,11 +133,11 @@ def force_errors(
     if mean_force_n is None:
         mean_force_n = float(np.linalg.norm(g[m], axis=1).mean()) if m.any() else np.nan
     if not m.any():
-        return ForceErrors(0, np.nan, np.nan, np.nan, np.nan, np.nan)
+        return ForceErrors(0, np.nan, np.nan, np.nan, np.nan, np.nan, np.nan)
     fse = magnitude_errors(f[m], g[m])
     fnse = normal_errors(f[m], g[m], np.asarray(normals, float)[m])
-    oriented = np.linalg.norm(g[m], axis=1) >= ZERO_FORCE_FRACTION * mean_force_n
-    theta = angle_errors_deg(f[m][oriented], g[m][oriented])
+    true_dir, inferred_dir = directed(f[m], g[m], mean_force_n)
+    theta = angle_errors_deg(f[m][true_dir & inferred_dir], g[m][true_dir & inferred_dir])
     return ForceErrors(
         n_contacts=int(m.sum()),
         f_e=float(np.abs(fse).mean() / mean_force_n),
@@ -125,7 +145,16 @@ def force_errors(
         f_n_e=float(np.abs(fnse).mean() / mean_force_n),
         f_n_se=float(fnse.mean() / mean_force_n),
         theta_e=float(theta.mean()) if len(theta) else np.nan,
+        zeroed_fraction=float((true_dir & ~inferred_dir).sum() / true_dir.sum()) if true_dir.any() else np.nan,
     )
+
+
+def directed(inferred_n: np.ndarray, truth_n: np.ndarray, mean_force_n: float) -> tuple[np.ndarray, np.ndarray]:
+    """(true force has a direction, inferred force has one) per contact: magnitudes above
+    ZERO_FORCE_FRACTION and ZEROED_FORCE_FRACTION times ``mean_force_n`` (N)."""
+    f, g = _arrays(inferred_n, truth_n)
+    return (np.linalg.norm(g, axis=1) > ZERO_FORCE_FRACTION * mean_force_n,
+            np.linalg.norm(f, axis=1) > ZEROED_FORCE_FRACTION * mean_force_n)
 
 
 def force_errors_by_class(

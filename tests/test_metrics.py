@@ -69,3 +69,28 @@ def test_spurious_forces():
     f = np.array([[0, 0, 1.0], [0, 0, 3.0], [0, 0, 0]])
     out = spurious_forces(f, np.array([False, True, True]), 2.0)
     assert out == {"n_virtual": 2, "mean_norm": 0.75, "max_norm": 1.5}
+
+
+def test_zeroed_contacts_leave_theta_e_and_are_counted():
+    # contact 2 is inferred at the cone apex (1e-7 <|f_GT|>): its direction is the solver's
+    # last iterate, so two solves that differ only there must give the same theta_e
+    g = np.array([[0, 0, 1.0], [0, 0, 1.0], [0, 0, 1.0], [0, 0, 1.0]])
+    base = np.array([[0, 0, 1.0], [0, 1.0, 1.0], [0, 0, 1e-7], [0, 0, 1.0]])
+    other = base.copy()
+    other[2] = [1e-7, 0, 0]  # same magnitude, another direction
+    a, b = force_errors(base, g, g), force_errors(other, g, g)
+    assert a.theta_e == b.theta_e == pytest.approx(45 / 3)
+    assert a.zeroed_fraction == pytest.approx(1 / 4)
+    assert a.f_e == pytest.approx((2**0.5 - 1 + 1 - 1e-7) / 4)  # f_e keeps the zeroed contact
+    # a contact without a true force is not "zeroed", whatever was inferred
+    c = force_errors(np.array([[0, 0, 1.0], [0, 0, 0]]), np.array([[0, 0, 1.0], [0, 0, 1e-12]]), g[:2])
+    assert c.zeroed_fraction == 0 and c.theta_e == 0
+
+
+def test_directed_angle_errors_are_nan_without_direction():
+    from harness.metrics import directed_angle_errors_deg
+
+    g = np.array([[0, 0, 1.0], [0, 0, 1.0], [1e-12, 0, 0]])
+    f = np.array([[0, 1.0, 0], [0, 0, 1e-9], [0, 0, 1.0]])
+    out = directed_angle_errors_deg(f, g)
+    assert out[0] == pytest.approx(90) and np.isnan(out[1]) and np.isnan(out[2])

@@ -127,8 +127,9 @@ def _binned(opts, tidy, agg, records):
         valid = (idx >= 0) & (idx < len(centres))
         for ax, y in zip(axes, ys):
             v = arr[y].astype(float)
-            count = np.bincount(idx[valid], minlength=len(centres))
-            mean = np.bincount(idx[valid], weights=v[valid], minlength=len(centres)) / np.maximum(count, 1)
+            use = valid & np.isfinite(v)  # theta_deg is NaN where a force has no direction
+            count = np.bincount(idx[use], minlength=len(centres))
+            mean = np.bincount(idx[use], weights=v[use], minlength=len(centres)) / np.maximum(count, 1)
             mean[count < 5] = np.nan
             ax.plot(centres, mean, marker="o", ms=3, label=name or None)
             extras.setdefault(y, {})[name] = dict(zip([f"{c:g}" for c in centres], np.round(mean, 5).tolist()))

@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 
 from ..dataset import Dataset
-from ..metrics import FORCE_CLASSES, angle_errors_deg
+from ..metrics import FORCE_CLASSES, directed_angle_errors_deg
 from ..operators import stresses_from_forces
 
 log = logging.getLogger(__name__)
@@ -100,7 +100,7 @@ def monte_carlo(ds: Dataset, forces_n: np.ndarray, noise_sd_pa: tuple[float, flo
             log.warning("Monte-Carlo replicate %d: solver status %s; left out", r, res.solution.status)
             continue
         mags.append(np.linalg.norm(res.forces_n, axis=1))
-        angles.append(angle_errors_deg(res.forces_n, truth.force_n))
+        angles.append(directed_angle_errors_deg(res.forces_n, truth.force_n))
         for k, fe in res.force_errors.items():
             rows[k].append((fe.f_e, fe.theta_e, fe.n_contacts))
     n_ok = len(mags)
@@ -121,6 +121,6 @@ def monte_carlo(ds: Dataset, forces_n: np.ndarray, noise_sd_pa: tuple[float, flo
         replicates=replicates, seed=seed, n_failed=replicates - n_ok, statuses=statuses, per_class=per_class,
         magnitude_sd_n=mags.std(axis=0, ddof=1) if n_ok > 1 else np.zeros(ds.n_contacts),
         magnitude_bias_n=diff.mean(axis=0), magnitude_rmse_n=np.sqrt((diff**2).mean(axis=0)),
-        direction_sd_deg=np.sqrt((angles**2).mean(axis=0)), angle_mean_deg=angles.mean(axis=0),
+        direction_sd_deg=np.sqrt(np.nanmean(angles**2, axis=0)), angle_mean_deg=np.nanmean(angles, axis=0),
         A_synthetic=A_syn,
     )

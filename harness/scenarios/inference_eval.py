@@ -17,7 +17,7 @@ import numpy as np
 
 from ..dataset import Dataset
 from ..errors import UserError
-from ..metrics import angle_errors_deg, magnitude_errors, normal_errors, spurious_forces, stress_errors
+from ..metrics import directed_angle_errors_deg, magnitude_errors, normal_errors, spurious_forces, stress_errors
 from ..perturbations import NOISE_DIAGONAL, apply_chain
 from .evaluate import PointResult, load_dataset
 from .spec import Point
@@ -56,6 +56,7 @@ def measure(exact: Dataset, measured: Dataset, result) -> tuple[dict[str, float]
     for cls, tag in (("all", ""), ("above_mean", "_strong"), ("above_2mean", "_strong2")):
         fe = result.force_errors[cls]
         m[f"f_e{tag}"], m[f"theta_e{tag}_deg"] = fe.f_e, fe.theta_e
+        m[f"zeroed_fraction{tag}"] = fe.zeroed_fraction
         if cls == "all":
             m.update(f_n_e=fe.f_n_e, f_se=fe.f_se, f_n_se=fe.f_n_se, n_contacts=fe.n_contacts)
     g, f = measured.force_n[true], forces[true]
@@ -79,7 +80,7 @@ def measure(exact: Dataset, measured: Dataset, result) -> tuple[dict[str, float]
     se = magnitude_errors(f, g) / mean_g
     arrays = {"f_gt_norm": np.linalg.norm(g, axis=1) / mean_g, "f_se_norm": se,
               "fn_se_norm": normal_errors(f, g, measured.contact_normal[true]) / mean_g,
-              "f_e_norm": np.abs(se), "theta_deg": angle_errors_deg(f, g)}
+              "f_e_norm": np.abs(se), "theta_deg": directed_angle_errors_deg(f, g, mean_g)}
     return {k: float(v) for k, v in m.items()}, arrays
 
 
