@@ -212,20 +212,9 @@ def solve(
     res = solver.solve()
     t2 = time.perf_counter()
     native = str(res.status)
-    x = np.asarray(res.x)[: problem.n_unknowns]
     log.debug("clarabel %s: %s in %d iterations, %.3f s", formulation, native, res.iterations, t2 - t1)
-    return Solution(
-        status=_STATUS.get(native, "failed"),
-        native_status=native,
-        forces_n=problem.forces(x),
-        objective=problem.objective_value(x),
-        objective_terms=problem.residual_norms(x),
-        iterations=int(res.iterations),
-        primal_residual=float(res.r_prim),
-        dual_residual=float(res.r_dual),
-        build_seconds=t1 - t0,
-        solve_seconds=t2 - t1,
-        solver="clarabel",
-        solver_version=clarabel.__version__,
-        formulation=f"{formulation}/{linear_solver}",
-    )
+    return Solution.from_unknowns(
+        problem, np.asarray(res.x), native_status=native, status_map=_STATUS,
+        iterations=res.iterations, primal_residual=res.r_prim, dual_residual=res.r_dual,
+        build_seconds=t1 - t0, solve_seconds=t2 - t1, solver="clarabel",
+        solver_version=clarabel.__version__, formulation=f"{formulation}/{linear_solver}")

@@ -86,25 +86,10 @@ def solve(
     t1 = time.perf_counter()
     res = solver.solve(raise_error=False)
     t2 = time.perf_counter()
-    native = str(res.info.status)
-    status = _STATUS.get(native.lower(), "failed")
-    x = res.x[: problem.n_unknowns] if res.x is not None else np.full(problem.n_unknowns, np.nan)
-    if x is None or not np.all(np.isfinite(x)):
-        x = np.full(problem.n_unknowns, np.nan)
-        status = "failed" if status == "optimal" else status
+    native = str(res.info.status).lower()
     log.debug("osqp: %s in %d iterations, %.3f s", native, res.info.iter, t2 - t1)
-    return Solution(
-        status=status,
-        native_status=native,
-        forces_n=problem.forces(x),
-        objective=problem.objective_value(x),
-        objective_terms=problem.residual_norms(x),
-        iterations=int(res.info.iter),
-        primal_residual=float(res.info.prim_res),
-        dual_residual=float(res.info.dual_res),
-        build_seconds=t1 - t0,
-        solve_seconds=t2 - t1,
-        solver="osqp",
-        solver_version=osqp.__version__,
-        formulation="aux",
-    )
+    return Solution.from_unknowns(
+        problem, res.x, native_status=native, status_map=_STATUS, iterations=res.info.iter,
+        primal_residual=res.info.prim_res, dual_residual=res.info.dual_res,
+        build_seconds=t1 - t0, solve_seconds=t2 - t1, solver="osqp",
+        solver_version=osqp.__version__, formulation="aux")
