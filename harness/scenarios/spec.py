@@ -3,7 +3,8 @@
 A scenario declares one dataset (a name, a path, or a ``${var}`` template), inference
 settings, an ordered perturbation chain, sweep axes (``[sweep]``: named lists of scalars,
 crossed) and labelled case axes (``[[cases.<axis>]]``: each case overrides ``dataset``,
-``inference`` keys, the whole ``chain``, or sets variables), replicates and a seed.
+``inference`` keys, the whole ``chain``, appends steps after it (``chain_append``, so two
+axes can compose one chain), or sets variables), replicates and a seed.
 A value ``"$var"`` is replaced by the variable's value; ``"...${var}..."`` is text templating.
 """
 
@@ -181,6 +182,7 @@ def expand(scenario: Scenario, resolve=None, missing: dict[str, str] | None = No
         env: dict[str, Any] = {}
         labels: dict[str, Any] = {}
         dataset, inference, chain = scenario.dataset, dict(scenario.inference), copy.deepcopy(scenario.chain)
+        appended: list[dict[str, Any]] = []
         for axis, value in combo:
             if isinstance(value, dict):  # a case
                 labels[axis] = value["label"]
@@ -192,11 +194,14 @@ def expand(scenario: Scenario, resolve=None, missing: dict[str, str] | None = No
                         inference.update(v)
                     elif k == "chain":
                         chain = copy.deepcopy(v)
+                    elif k == "chain_append":
+                        appended += copy.deepcopy(v)
                     elif k != "label":
                         env[k] = v
             else:
                 labels[axis] = value
                 env[axis] = value
+        chain = chain + appended
         where = f"{scenario.path}"
         if not dataset:
             raise ScenarioError(f"{where}: no dataset: set 'dataset' at the top or in every case")
