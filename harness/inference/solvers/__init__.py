@@ -17,6 +17,7 @@ from ..solution import Solution
 REGISTRY: dict[str, tuple[str, str]] = {
     "clarabel": ("harness.inference.solvers.clarabel_", "clarabel"),
     "osqp": ("harness.inference.solvers.osqp_", "osqp"),
+    "cvxpy": ("harness.inference.solvers.cvxpy_", "cvxpy"),
 }
 
 
