@@ -16,15 +16,11 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from .conventions import VOIGT, WALL
-from .errors import UserError
+from .conventions import WALL
+from .dataset_schema import FORMAT_VERSION, STRESS_COLUMNS, DatasetError, read_dataset
+from .table_checks import positions_in
 
-STRESS_COLUMNS = [f"s{c}" for c in VOIGT]
-FORMAT_VERSION = 1
-
-
-class DatasetError(UserError, ValueError):
-    """A dataset on disk is missing, malformed or inconsistent."""
+__all__ = ["Dataset", "DatasetError", "FORMAT_VERSION", "STRESS_COLUMNS", "positions_in"]
 
 
 @dataclass(frozen=True)
@@ -145,67 +141,6 @@ class Dataset:
 
     @classmethod
     def load(cls, folder: str | Path) -> "Dataset":
-        """Read a dataset folder written by :meth:`save`."""
-        folder = Path(folder)
-        paths = {k: folder / f"{k}.parquet" for k in ("particles", "contacts", "walls")}
-        sidecar = folder / "dataset.json"
-        for path in [*paths.values(), sidecar]:
-            if not path.is_file():
-                raise DatasetError(f"{folder}: not a dataset folder ({path.name} is missing)")
-        particles = pd.read_parquet(paths["particles"])
-        contacts = pd.read_parquet(paths["contacts"])
-        walls = pd.read_parquet(paths["walls"])
-        meta = json.loads(sidecar.read_text())
-        meta.pop("format_version", None)
-
-        ids = particles["id"].to_numpy(np.int64)
-        p = _indices_of(ids, contacts["p"].to_numpy(np.int64), paths["contacts"], "p")
-        is_wall = contacts["q"].to_numpy() < 0
-        q = np.full(len(contacts), WALL)
-        q[~is_wall] = _indices_of(ids, contacts["q"].to_numpy(np.int64)[~is_wall], paths["contacts"], "q",
-                                  rows=np.flatnonzero(~is_wall))
-        wall_names = tuple(walls["name"].astype(str))
-        w = np.full(len(contacts), WALL)
-        names = contacts["wall"].to_numpy(str)[is_wall]
-        lookup = np.array(wall_names, dtype=str)
-        w[is_wall] = _indices_of(lookup, names, paths["contacts"], "wall", rows=np.flatnonzero(is_wall))
-        force = contacts[["fx", "fy", "fz"]].to_numpy(float) if "fx" in contacts else None
-        return cls(
-            particle_id=ids,
-            centre_m=particles[["x", "y", "z"]].to_numpy(float),
-            radius_m=particles["radius"].to_numpy(float),
-            volume_m3=particles["volume"].to_numpy(float),
-            stress_pa=particles[STRESS_COLUMNS].to_numpy(float),
-            contact_p=p,
-            contact_q=q,
-            contact_wall=w,
-            contact_point_m=contacts[["x", "y", "z"]].to_numpy(float),
-            contact_normal=contacts[["nx", "ny", "nz"]].to_numpy(float),
-            contact_friction=contacts["mu"].to_numpy(float),
-            force_n=force,
-            contact_virtual=contacts["virtual"].to_numpy(bool) if "virtual" in contacts else None,
-            wall_name=wall_names,
-            wall_normal=walls[["nx", "ny", "nz"]].to_numpy(float),
-            wall_point_m=walls[["x", "y", "z"]].to_numpy(float),
-            meta=meta,
-        )
-
-
-def positions_in(keys: np.ndarray, values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(positions of ``values`` in ``keys``, mask of the values not in keys), vectorised."""
-    order = np.argsort(keys)
-    pos = np.clip(np.searchsorted(keys, values, sorter=order), 0, max(len(keys) - 1, 0))
-    found = order[pos] if len(keys) else pos
-    bad = (keys[found] != values) if len(keys) else np.ones(len(values), bool)
-    return found, bad
-
-
-def _indices_of(keys: np.ndarray, values: np.ndarray, path: Path, column: str,
-                rows: np.ndarray | None = None) -> np.ndarray:
-    """Positions of ``values`` in ``keys``; a value not in keys is an error naming its row."""
-    found, bad = positions_in(keys, values)
-    if bad.any():
-        k = int(np.flatnonzero(bad)[0])
-        row = int(rows[k]) if rows is not None else k
-        raise DatasetError(f"{path}: row {row + 1}: contact refers to unknown body {column} = {values[k].item()!r}")
-    return found
+        """Read and validate a dataset folder (README "Dataset format"); a violation raises
+        DatasetError naming the file, row, column and rule."""
+        return read_dataset(folder)

@@ -61,7 +61,7 @@ def test_unknown_body_is_named(tmp_path, small):
     contacts = pd.read_parquet(folder / "contacts.parquet")
     contacts.loc[3, "p"] = 12345
     contacts.to_parquet(folder / "contacts.parquet", index=False)
-    with pytest.raises(DatasetError, match="contacts.parquet: row 4: contact refers to unknown body p = 12345"):
+    with pytest.raises(DatasetError, match=r"contacts.parquet, row 4 \(contact p=12345, q=\d+\): column 'p': 12345 is not a particle id"):
         Dataset.load(folder)
 
 

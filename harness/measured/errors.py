@@ -2,10 +2,10 @@
 
 from __future__ import annotations
 
-import difflib
-from collections.abc import Iterable
-
 from ..errors import UserError
+from ..table_checks import did_you_mean
+
+__all__ = ["MeasuredConfigError", "MeasuredDataError", "did_you_mean"]
 
 
 class MeasuredDataError(UserError, ValueError):
@@ -15,9 +15,3 @@ class MeasuredDataError(UserError, ValueError):
 
 class MeasuredConfigError(MeasuredDataError):
     """The TOML file of constants and units is malformed."""
-
-
-def did_you_mean(word: str, candidates: Iterable[str]) -> str:
-    """' (did you mean 'x'?)' when a close candidate exists, else ''."""
-    close = difflib.get_close_matches(word, list(candidates), n=1, cutoff=0.6)
-    return f" (did you mean {close[0]!r}?)" if close else ""

@@ -19,17 +19,18 @@ import pandas as pd
 from ..conventions import WALL
 from ..dataset import STRESS_COLUMNS, Dataset
 from .config import CONFIG_NAME, MeasuredConfig, load_config
-from .errors import MeasuredDataError, did_you_mean
+from ..sign_convention import stress_sign_problem
+from ..table_checks import FORMATS, Table, did_you_mean, read_frame, show, surface_gaps
+from ..table_checks import find_table as _find_table
+from .errors import MeasuredDataError
 
 log = logging.getLogger(__name__)
 
-FORMATS = ("csv", "parquet")
 TABLE_COLUMNS = {
     "particles": (["id", "x", "y", "z", *STRESS_COLUMNS], ["radius", "volume"]),
     "contacts": (["id", "body1", "body2", "x", "y", "z"], ["nx", "ny", "nz", "mu"]),
     "walls": (["name", "nx", "ny", "nz", "x", "y", "z"], []),
 }
-_MISSING_WORDS = {"", "nan", "na", "n/a", "none", "null"}
 
 
 @dataclass(frozen=True)
@@ -50,106 +51,22 @@ class MeasuredData:
         return int(np.isnan(self.dataset.stress_pa).any(axis=1).sum())
 
 
-class _Table:
-    """One table file: its frame and how to name a row in a message."""
-
-    def __init__(self, path: Path, frame: pd.DataFrame):
-        self.path, self.frame = path, frame
-        self.csv = path.suffix == ".csv"
-        self.ids: pd.Series | None = None
-
-    @property
-    def name(self) -> str:
-        return self.path.name
-
-    def where(self, row: int) -> str:
-        place = f"line {row + 2}" if self.csv else f"row {row + 1}"
-        ident = ""
-        if self.ids is not None:
-            key = "name" if self.path.stem == "walls" else "id"
-            ident = f" ({self.path.stem[:-1]} {key} {_show(self.ids.iloc[row])})"
-        return f"{self.path}, {place}{ident}"
-
-    def fail(self, rows: np.ndarray, message: str) -> None:
-        rows = np.flatnonzero(rows) if np.asarray(rows).dtype == bool else np.asarray(rows)
-        if len(rows):
-            more = f" (and {len(rows) - 1} more row{'s' if len(rows) > 2 else ''})" if len(rows) > 1 else ""
-            raise MeasuredDataError(f"{self.where(int(rows[0]))}: {message(int(rows[0])) if callable(message) else message}{more}")
-
-    def text(self, column: str) -> pd.Series:
-        """A column as stripped text ('' for blank); integral floats without '.0'."""
-        s = self.frame[column]
-        if pd.api.types.is_integer_dtype(s):
-            return s.astype(str)
-        if pd.api.types.is_float_dtype(s):
-            v = s.to_numpy(float)
-            integral = np.isfinite(v) & (v == np.round(v))
-            out = s.astype(str)
-            out[integral] = v[integral].astype(np.int64).astype(str)
-            out[np.isnan(v)] = ""
-            return out
-        return s.map(lambda c: "" if c is None or (isinstance(c, float) and np.isnan(c)) else str(c).strip())
-
-    def numbers(self, column: str, allow_blank: bool = False) -> np.ndarray:
-        """A numeric column; non-numeric cells, infinities and (unless allowed) blanks are errors."""
-        s = self.frame[column]
-        if pd.api.types.is_bool_dtype(s):
-            self.fail(np.ones(len(s), bool), f"column {column!r} holds true/false values, not numbers")
-        if pd.api.types.is_numeric_dtype(s):
-            values = s.to_numpy(float)
-        else:
-            txt = self.text(column)
-            blank = txt.str.lower().isin(_MISSING_WORDS).to_numpy()
-            parsed = pd.to_numeric(txt.where(~blank, None), errors="coerce").to_numpy(float)
-            bad = np.isnan(parsed) & ~blank
-            self.fail(bad, lambda r: f"column {column!r}: {txt.iloc[r]!r} is not a number")
-            values = parsed
-        self.fail(np.isinf(values), lambda r: f"column {column!r}: infinite value {_show(values[r])}")
-        if not allow_blank:
-            what = ("blank" if self.csv else "missing") + " or NaN"
-            self.fail(np.isnan(values), f"column {column!r}: {what} value (only the stress columns "
-                                        "s11 ... s12 may be blank, for a missing stress)")
-        return values
-
-
-def _show(value) -> str:
-    """A value for a message: numbers plain, text quoted (no numpy reprs)."""
-    if isinstance(value, np.generic):
-        value = value.item()
-    return repr(value) if isinstance(value, str) else str(value)
+def _table(path: Path, frame: pd.DataFrame) -> Table:
+    table = Table(path, frame, MeasuredDataError)
+    table.blank_rule = " (only the stress columns s11 ... s12 may be blank, for a missing stress)"
+    return table
 
 
 def find_table(folder: Path, name: str, required: bool = True) -> Path | None:
     """folder/<name>.csv or folder/<name>.parquet (exactly one of them)."""
-    found = [folder / f"{name}.{ext}" for ext in FORMATS if (folder / f"{name}.{ext}").is_file()]
-    if len(found) > 1:
-        raise MeasuredDataError(f"{folder}: both {found[0].name} and {found[1].name} exist; keep one")
-    if not found:
-        if required:
-            present = sorted(p.name for p in folder.iterdir()) if folder.is_dir() else []
-            hint = did_you_mean(f"{name}.csv", present) or did_you_mean(f"{name}.parquet", present)
-            raise MeasuredDataError(f"{folder}: {name}.csv or {name}.parquet is missing{hint}")
-        return None
-    return found[0]
+    return _find_table(folder, name, MeasuredDataError, required=required)
 
 
-def read_table(path: Path, kind: str) -> _Table:
+def read_table(path: Path, kind: str) -> Table:
     """Read one table and check its columns (missing ones named, with the close name)."""
-    try:
-        if path.suffix == ".csv":
-            frame = pd.read_csv(path, dtype=str, keep_default_na=False, skipinitialspace=True)
-        else:
-            frame = pd.read_parquet(path)
-    except pd.errors.EmptyDataError:
-        raise MeasuredDataError(f"{path}: the file is empty (a header line is needed)") from None
-    except Exception as err:  # pyarrow and the CSV parser raise many types; all mean "unreadable"
-        raise MeasuredDataError(f"{path}: cannot be read: {err}") from None
-    frame.columns = [str(c).strip() for c in frame.columns]
+    frame = read_frame(path, MeasuredDataError)
     required, optional = TABLE_COLUMNS[kind]
     known = required + optional
-    dup = [c for c in set(frame.columns) if list(frame.columns).count(c) > 1]
-    if dup:
-        raise MeasuredDataError(f"{path}: column {dup[0]!r} appears twice")
     unknown = [c for c in frame.columns if c not in known]
     for col in required:
         if col not in frame.columns:
@@ -168,34 +85,7 @@ def read_table(path: Path, kind: str) -> _Table:
         if hint:  # a probable misspelling of an optional column is an error, not a silent skip
             raise MeasuredDataError(f"{path}: unknown column {col!r}{hint}")
         log.info("%s: column %r is not used", path, col)
-    return _Table(path, frame)
-
-
-def _unique_ids(table: _Table, values: pd.Series, what: str) -> None:
-    dup = values.duplicated(keep="first").to_numpy()
-    if dup.any():
-        r = int(np.flatnonzero(dup)[0])
-        first = int(np.flatnonzero((values == values.iloc[r]).to_numpy())[0])
-        place = f"line {first + 2}" if table.csv else f"row {first + 1}"
-        table.fail(dup, f"duplicate {what} {_show(values.iloc[r])} (first at {place})")
-
-
-def surface_gaps(point: np.ndarray, centre: np.ndarray, radius: np.ndarray, p: np.ndarray, q: np.ndarray,
-                 is_wall: np.ndarray, wall: np.ndarray, wall_point: np.ndarray,
-                 wall_normal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Distances of contact points from the surface of body p and of body q (radii of p, of q).
-
-    For a wall contact (``is_wall``; ``wall`` indexes ``wall_point``/``wall_normal``) the
-    second distance is from the wall's plane, in radii of p.
-    """
-    gap_p = np.abs(np.linalg.norm(point - centre[p], axis=1) - radius[p]) / radius[p]
-    qq = np.where(is_wall, 0, q)
-    gap_q = np.abs(np.linalg.norm(point - centre[qq], axis=1) - radius[qq]) / radius[qq]
-    if is_wall.any():
-        ww = np.where(is_wall, wall, 0)
-        plane = np.abs(np.einsum("ij,ij->i", point - wall_point[ww], wall_normal[ww])) / radius[p]
-        gap_q = np.where(is_wall, plane, gap_q)
-    return gap_p, gap_q
+    return _table(path, frame)
 
 
 def read_measured(folder: str | Path) -> MeasuredData:
@@ -211,12 +101,12 @@ def read_measured(folder: str | Path) -> MeasuredData:
     # ---- particles
     pt = read_table(find_table(folder, "particles"), "particles")
     pid = pt.numbers("id")
-    pt.fail(pid != np.round(pid), lambda r: f"particle id {_show(pid[r])} is not an integer")
+    pt.fail(pid != np.round(pid), lambda r: f"particle id {show(pid[r])} is not an integer")
     if not len(pid):
         raise MeasuredDataError(f"{pt.path}: no particles (the table has only its header)")
     pid = pid.astype(np.int64)
     pt.ids = pd.Series(pid)
-    _unique_ids(pt, pt.ids, "particle id")
+    pt.unique(pt.ids, "particle id")
     centre = np.column_stack([pt.numbers(c) for c in ("x", "y", "z")]) * L
     radius = pt.numbers("radius") * L if "radius" in pt.frame else None
     volume = pt.numbers("volume") * L**3 if "volume" in pt.frame else None
@@ -237,6 +127,11 @@ def read_measured(folder: str | Path) -> MeasuredData:
         stress[partial] = np.nan
     if np.isnan(stress).any(axis=1).all():
         raise MeasuredDataError(f"{pt.path}: every particle's stress is blank; the inference needs stresses")
+    sign_error, sign_warning = stress_sign_problem(stress)
+    if sign_error:
+        raise MeasuredDataError(f"{pt.path}: {sign_error}")
+    if sign_warning:
+        warnings.append(f"{pt.path}: {sign_warning}")
     index_of = pd.Series(np.arange(len(pid)), index=pid.astype(str))
 
     # ---- walls
@@ -248,7 +143,7 @@ def read_measured(folder: str | Path) -> MeasuredData:
         names = wt.text("name")
         wt.ids = names
         wt.fail((names == "").to_numpy(), "blank wall name")
-        _unique_ids(wt, names, "wall name")
+        wt.unique(names, "wall name")
         clash = names.isin(index_of.index).to_numpy()
         wt.fail(clash, lambda r: f"wall name {names.iloc[r]!r} is also a particle id; rename the wall")
         wall_name = tuple(names)
@@ -266,7 +161,7 @@ def read_measured(folder: str | Path) -> MeasuredData:
         raise MeasuredDataError(f"{ct.path}: no contacts (the table has only its header)")
     ct.ids = cid
     ct.fail((cid == "").to_numpy(), "blank contact id")
-    _unique_ids(ct, cid, "contact id")
+    ct.unique(cid, "contact id")
     body_index, body_wall = [], []
     for col in ("body1", "body2"):
         txt = ct.text(col)
@@ -387,7 +282,7 @@ def read_measured(folder: str | Path) -> MeasuredData:
     return MeasuredData(ds, cfg, cid.to_numpy(str), folder, tuple(warnings), sources)
 
 
-def topology_warnings(ds: Dataset, pt: _Table | None = None) -> list[str]:
+def topology_warnings(ds: Dataset, pt: Table | None = None) -> list[str]:
     """Particles without any contact, and particle clusters not connected to the largest one."""
     from scipy.sparse import coo_matrix
     from scipy.sparse.csgraph import connected_components
