@@ -77,7 +77,8 @@ def test_A_and_montecarlo_are_seeded(small):
     np.testing.assert_array_equal(a.magnitude_sd_n, b.magnitude_sd_n)
     assert a.per_class["all"]["f_e"] == b.per_class["all"]["f_e"] > 0
     assert a.per_class["above_2mean"]["n_contacts"] < a.per_class["above_mean"]["n_contacts"] < small.n_contacts
-    assert a.magnitude_sd_n.shape == (small.n_contacts,) and np.all(a.direction_sd_deg >= 0)
+    # direction spread is NaN on contacts whose inferred force has no direction (spec section 7)
+    assert a.magnitude_sd_n.shape == (small.n_contacts,) and np.nanmin(a.direction_sd_deg) >= 0
 
 
 def test_montecarlo_without_noise_is_exact(small):

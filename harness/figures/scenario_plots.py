@@ -3,7 +3,7 @@
 curve       metric means (error bars: sd over replicates) vs an axis, one panel per metric
 binned      per-contact errors binned by normalised true force (needs contact arrays)
 pdf         PDFs of per-contact quantities, optionally with a zero-mean Gaussian fit
-regression  f_e = a A and theta_e = b - c / (A + d) fitted over all points (spec section 9)
+regression  f_e and theta_e vs A: the paper's fits and the chosen better form, with residuals (regression_figure)
 Each returns a dict of extra numbers (fit coefficients, Gaussian widths) for the report.
 """
 
@@ -19,7 +19,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
-from scipy.optimize import curve_fit  # noqa: E402
+
+from .regression_figure import regression_figure  # noqa: E402
 
 log = logging.getLogger(__name__)
 
@@ -171,54 +172,5 @@ def _pdf(opts, tidy, agg, records):
     return fig, extras
 
 
-def _theta_model(a, b, c, d):
-    return b - c / (a + d)
-
-
-def fit_regression(tidy: pd.DataFrame, on: str = "A_true") -> dict[str, Any]:
-    """Fit f_e = a A and theta_e = b - c / (A + d) over every successful point; 1-sigma from the covariance."""
-    ok = tidy[tidy["ok"]]
-    A, fe, th = (ok[c].to_numpy(float) for c in (on, "f_e", "theta_e_deg"))
-    out: dict[str, Any] = {"n_points": int(len(ok)), "A_column": on}
-    (a,), cov = curve_fit(lambda x, a: a * x, A, fe, p0=[np.median(fe / A)])
-    out["f_e = a A"] = {"a": float(a), "a_sd": float(np.sqrt(cov[0, 0])),
-                        "r2": _r2(fe, a * A)}
-    p0 = [float(th.max()) * 1.1, float(th.max()), 1.0]
-    try:
-        p, cov = curve_fit(_theta_model, A, th, p0=p0, bounds=([0, 0, 0], [180, np.inf, np.inf]), maxfev=20000)
-        sd = np.sqrt(np.diag(cov))
-        out["theta_e = b - c / (A + d)"] = {**{k: float(v) for k, v in zip("bcd", p)},
-                                            **{f"{k}_sd": float(v) for k, v in zip("bcd", sd)},
-                                            "r2": _r2(th, _theta_model(A, *p))}
-    except RuntimeError as err:
-        out["theta_e = b - c / (A + d)"] = {"error": str(err)}
-    return out
-
-
-def _r2(y, yhat) -> float:
-    return float(1 - np.sum((y - yhat) ** 2) / np.sum((y - np.mean(y)) ** 2))
-
-
 def _regression(opts, tidy, agg, records):
-    on = opts.get("regress_on", "A_true")
-    fit = fit_regression(tidy, on)
-    ok = tidy[tidy["ok"]]
-    fig, (ax1, ax2) = _panels(2)
-    grid = np.geomspace(ok[on].min(), ok[on].max(), 200)
-    for name, g in _hue_groups(ok, opts.get("hue")):
-        ax1.scatter(g[on], g["f_e"], s=8, label=name or None)
-        ax2.scatter(g[on], g["theta_e_deg"], s=8, label=name or None)
-    lin = fit["f_e = a A"]
-    ax1.plot(grid, lin["a"] * grid, "k-", lw=1, label=f"a = {lin['a']:.3g} ± {lin['a_sd']:.2g}")
-    th = fit["theta_e = b - c / (A + d)"]
-    if "b" in th:
-        ax2.plot(grid, _theta_model(grid, th["b"], th["c"], th["d"]), "k-", lw=1,
-                 label=f"b={th['b']:.3g}, c={th['c']:.3g}, d={th['d']:.3g}")
-    for ax, y in ((ax1, "f_e"), (ax2, "theta_e_deg")):
-        ax.set_xscale("log")
-        ax.set_xlabel(label("A"))
-        ax.set_ylabel(label(y))
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=6)
-    ax1.set_yscale("log")
-    return fig, {"regression": fit}
+    return regression_figure(opts, tidy, agg, records, label=label, hue_groups=_hue_groups)

@@ -17,9 +17,11 @@ walls tables as CSV or Parquet, and measured.toml with units and constants).
 Writes into --out (default DIR/inferred): forces.csv, stresses.csv (every particle,
 including those whose stress was missing), force_network.vtk (ParaView), estimate.json,
 report.md with PNG figures. The estimates: A = stress-noise sd / |<tr sigma>|; the
-regression f_e = a A, theta_e = b - c/(A + d) fitted on the DEM grid; and a Monte-Carlo
-estimate (the inferred forces taken as truth, seeded synthetic stress noise, inferred
-again) with per-contact standard deviations of magnitude and direction.
+regression f_e = a A, theta_e = b - c/(A + d) fitted on the DEM grid (the paper's form)
+and the better-fitting form chosen on the same data; and a Monte-Carlo estimate (the
+inferred forces taken as truth, seeded synthetic stress noise, inferred again) with
+per-contact standard deviations of magnitude and direction. It then says which estimate
+the DEM validation (harness measured-validate) found reliable at this A.
 """
 
 
@@ -33,6 +35,7 @@ def register(subparsers) -> None:
     p.add_argument("--out", type=Path, metavar="DIR", help="output folder (default DIR/inferred)")
     p.add_argument("--json", action="store_true",
                    help="print A, f_e_regression, theta_e_regression, f_e_montecarlo, theta_e_montecarlo, "
+                        "f_e_regression_best, theta_e_regression_best, A_interval, recommendation, "
                         "n_particles, n_contacts, n_missing_stresses (and details) as JSON")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run_infer)
@@ -99,10 +102,24 @@ def run_infer(args: argparse.Namespace) -> int:
         def g(v):
             return "n/a" if v is None else f"{v:.3g}"
         print(f"{summary['n_particles']} particles, {summary['n_contacts']} contacts, "
-              f"{summary['n_missing_stresses']} missing stresses; A = {g(summary['A'])}")
-        print(f"f_e:     regression {g(summary['f_e_regression'])}, Monte-Carlo {g(summary['f_e_montecarlo'])}")
-        print(f"theta_e: regression {g(summary['theta_e_regression'])} deg, "
+              f"{summary['n_missing_stresses']} missing stresses; A = {g(summary['A'])} "
+              f"(2 sigma: {g(summary['A_interval'][0])} to {g(summary['A_interval'][1])})")
+        reg = res.regression
+        best = {q: f", regression ({reg.chosen[q]}) {g(summary[f'{k}_regression_best'])}{u}"
+                if reg is not None and reg.has_best else "" for q, k, u in (("f_e", "f_e", ""),
+                                                                            ("theta_e_deg", "theta_e", " deg"))}
+        print(f"f_e:     regression (paper, a A) {g(summary['f_e_regression'])}{best['f_e']}, "
+              f"Monte-Carlo {g(summary['f_e_montecarlo'])}")
+        print(f"theta_e: regression (paper) {g(summary['theta_e_regression'])} deg{best['theta_e_deg']}, "
               f"Monte-Carlo {g(summary['theta_e_montecarlo'])} deg")
+        rec = summary["recommendation"]
+        if rec is None:
+            print("which to trust: no DEM validation covers this A (docs/measured_data.md, section 4)")
+        else:
+            print(f"which to trust (DEM validation, A in {rec['band']}):")
+            for q in ("f_e", "theta_e"):
+                if q in rec:
+                    print(f"  {q}: {rec[q]['text']}")
         print(f"wrote {paths['report']} and {len(paths) - 1} other files in {out}")
     return 0
 

@@ -33,6 +33,19 @@ def stress_amplitude(ds: Dataset, sigma_pa: float) -> float:
     return float(sigma_pa / abs(trace.mean()))
 
 
+def stress_amplitude_interval(ds: Dataset, sigma_pa: float) -> tuple[float, float]:
+    """2-sigma interval of A from the noise of the mean trace alone: each measured trace
+    carries noise of sd sqrt(3) sigma_pa, so <tr sigma_p> over n particles is uncertain by
+    s = sqrt(3) sigma_pa / sqrt(n); A in [sigma / (|<tr>| + 2 s), sigma / (|<tr>| - 2 s)]
+    (upper end inf when |<tr>| <= 2 s: the data do not bound A)."""
+    trace = ds.stress_pa[:, :3].sum(axis=1)
+    trace = trace[np.isfinite(trace)]
+    if not len(trace):
+        return float("nan"), float("nan")
+    m, s = abs(trace.mean()), np.sqrt(3.0) * sigma_pa / np.sqrt(len(trace))
+    return float(sigma_pa / (m + 2 * s)), float(sigma_pa / (m - 2 * s)) if m > 2 * s else float("inf")
+
+
 def noise_sd_voigt(sd_pa: tuple[float, float]) -> np.ndarray:
     """(6,) sd per Voigt component from (diagonal, off-diagonal)."""
     return np.array([sd_pa[0]] * 3 + [sd_pa[1]] * 3, float)

@@ -1,7 +1,8 @@
-"""The regression of f_e and theta_e on A (paper's Eqs. 28-29, spec section 9), as data.
+"""The regression of f_e and theta_e on A (paper's Eqs. 28-29, spec section 9, and the
+better-fitting forms of harness.analysis.regression_fit), as data.
 
 Where the coefficients come from, in order: the Fig. 17 scenario's provenance
-(results/fig17/provenance.json, key extras.regression, written by `harness scenario`),
+(results/fig17/provenance.json, key extras.regression, written by `harness run fig17`),
 else this package's own fit cached in results/measured_validation/regression.json
 (`harness measured-validate --refit` makes it from the shipped E x P datasets with the
 same noise and inference settings as scenarios/fig17.toml).
@@ -12,13 +13,14 @@ from __future__ import annotations
 import json
 import logging
 from collections.abc import Callable, Sequence
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pandas as pd
 
+from ..analysis.regression_fit import evaluate, fit_regression
 from ..errors import UserError
 
 log = logging.getLogger(__name__)
@@ -37,8 +39,11 @@ GEOMETRIES = ("uniaxial", "triaxial")
 
 @dataclass(frozen=True)
 class RegressionFit:
-    """f_e = a A (fraction of <|f|>), theta_e = b - c / (A + d) (degrees), fitted over
-    ``n_points`` with A in [A_min, A_max]; ``source`` says where the numbers come from."""
+    """The paper's f_e = a A (fraction of <|f|>) and theta_e = b - c / (A + d) (degrees), and
+    the better-fitting forms chosen by leave-one-dataset-out error (``chosen``, parameters in
+    ``models``; harness.analysis.regression_fit), fitted over ``n_points`` with ``A_column``
+    (A_true: A of the exact stresses) in [A_min, A_max]; ``source`` says where the numbers
+    come from and ``points`` which table they were fitted on."""
 
     a: float
     b: float
@@ -52,6 +57,10 @@ class RegressionFit:
     b_sd: float = float("nan")
     c_sd: float = float("nan")
     d_sd: float = float("nan")
+    A_column: str = "A"
+    points: str = ""
+    chosen: dict[str, str] = field(default_factory=dict)
+    models: dict[str, dict[str, Any]] = field(default_factory=dict)
 
     def f_e(self, A: float | np.ndarray) -> float | np.ndarray:
         return self.a * np.asarray(A, float)
@@ -59,29 +68,49 @@ class RegressionFit:
     def theta_e_deg(self, A: float | np.ndarray) -> float | np.ndarray:
         return self.b - self.c / (np.asarray(A, float) + self.d)
 
+    @property
+    def has_best(self) -> bool:
+        return bool(self.chosen)
+
+    def best(self, quantity: str, A: float | np.ndarray) -> float | np.ndarray:
+        """The chosen form's estimate of ``quantity`` ("f_e" or "theta_e_deg") at A."""
+        name = self.chosen[quantity]
+        model = self.models[quantity][name]
+        if "params" not in model:  # this form's fit failed on these points
+            return np.full(np.shape(A), np.nan) if np.ndim(A) else float("nan")
+        return evaluate(quantity, name, model["params"], A)
+
+    def best_summary(self) -> dict[str, Any]:
+        """The chosen forms: formula, parameters with 1-sigma, leave-one-out residuals."""
+        return {q: {"form": n, **{k: self.models[q][n][k] for k in ("formula", "params", "params_sd", "rms_log_loo",
+                                                                       "loo_ratio_by_band") if k in self.models[q][n]}}
+                for q, n in self.chosen.items()}
+
     def in_range(self, A: float) -> bool:
         return bool(self.A_min <= A <= self.A_max)
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
 
+    @classmethod
+    def from_fit(cls, reg: dict[str, Any], source: str, points: str = "") -> RegressionFit:
+        """From a fit_regression() result; the range is that of the A column the fit used."""
+        lin, th = reg["f_e = a A"], reg["theta_e = b - c / (A + d)"]
+        if "b" not in th:
+            raise UserError(f"{source}: the theta_e fit failed ({th.get('error')})")
+        return cls(a=lin["a"], b=th["b"], c=th["c"], d=th["d"], n_points=int(reg["n_points"]),
+                   A_min=float(reg["A_min"]), A_max=float(reg["A_max"]), source=source,
+                   a_sd=lin.get("a_sd", np.nan), b_sd=th.get("b_sd", np.nan), c_sd=th.get("c_sd", np.nan),
+                   d_sd=th.get("d_sd", np.nan), A_column=reg.get("A_column", "A"), points=points,
+                   chosen=dict(reg.get("chosen", {})), models=reg.get("models", {}))
 
-def fit_from_points(points: pd.DataFrame, source: str) -> RegressionFit:
-    """Fit over a table with columns A, f_e, theta_e_deg (the same fit code as Fig. 17)."""
-    from ..figures.scenario_plots import fit_regression
 
+def fit_from_points(points: pd.DataFrame, source: str, on: str | None = None, loo: bool = True,
+                    chosen: dict[str, str] | None = None, points_path: str = "") -> RegressionFit:
+    """Fit over a table with columns A_true (or A), f_e, theta_e_deg, dataset (the Fig. 17 fit code)."""
+    on = on or ("A_true" if "A_true" in points else "A")
     tidy = points.assign(ok=True) if "ok" not in points else points
-    fit = fit_regression(tidy, on="A")
-    return _from_extras(fit, source, float(tidy["A"].min()), float(tidy["A"].max()))
-
-
-def _from_extras(reg: dict[str, Any], source: str, a_min: float, a_max: float) -> RegressionFit:
-    lin, th = reg["f_e = a A"], reg["theta_e = b - c / (A + d)"]
-    if "b" not in th:
-        raise UserError(f"{source}: the theta_e fit failed ({th.get('error')})")
-    return RegressionFit(a=lin["a"], b=th["b"], c=th["c"], d=th["d"], n_points=int(reg["n_points"]),
-                         A_min=a_min, A_max=a_max, source=source, a_sd=lin.get("a_sd", np.nan),
-                         b_sd=th.get("b_sd", np.nan), c_sd=th.get("c_sd", np.nan), d_sd=th.get("d_sd", np.nan))
+    return RegressionFit.from_fit(fit_regression(tidy, on=on, loo=loo, chosen=chosen), source, points_path)
 
 
 def load_regression(prefer: str = "auto") -> RegressionFit | None:
@@ -89,22 +118,29 @@ def load_regression(prefer: str = "auto") -> RegressionFit | None:
 
     prefer: "auto" (Fig. 17 scenario first), "fig17" or "own"."""
     if prefer in ("auto", "fig17") and FIG17_PROVENANCE.is_file():
+        tidy = FIG17_PROVENANCE.parent / "tidy.csv"
         try:
-            prov = json.loads(FIG17_PROVENANCE.read_text())
-            reg = prov["extras"]["regression"]
-            tidy = FIG17_PROVENANCE.parent / "tidy.csv"
-            a_rng = (np.nan, np.nan)
-            if tidy.is_file():
+            reg = dict(json.loads(FIG17_PROVENANCE.read_text())["extras"]["regression"])
+            if "A_min" not in reg:  # stored before the fit recorded its range: take it from its own A column
                 t = pd.read_csv(tidy)
                 t = t[t["ok"]] if "ok" in t else t
-                a_rng = (float(t["A"].min()), float(t["A"].max()))
-            return _from_extras(reg, str(FIG17_PROVENANCE), *a_rng)
-        except (KeyError, ValueError, UserError, json.JSONDecodeError) as err:
+                col = t[reg.get("A_column", "A")]
+                reg["A_min"], reg["A_max"] = float(col.min()), float(col.max())
+            return RegressionFit.from_fit(reg, str(FIG17_PROVENANCE), str(tidy))
+        except (KeyError, ValueError, OSError, UserError, json.JSONDecodeError) as err:
             log.warning("%s: no usable regression (%s); trying the cached own fit", FIG17_PROVENANCE, err)
     if prefer in ("auto", "own") and OWN_FIT.is_file():
         d = json.loads(OWN_FIT.read_text())
         return RegressionFit(**{k: d[k] for k in RegressionFit.__dataclass_fields__ if k in d})
     return None
+
+
+def fit_points(fit: RegressionFit) -> pd.DataFrame | None:
+    """The table the fit was made on (for leave-one-out refits), or None when it is not on disk."""
+    path = Path(fit.points) if fit.points else None
+    if path is not None and not path.is_absolute():
+        path = REPO / path
+    return pd.read_csv(path) if path is not None and path.is_file() else None
 
 
 def grid_names(root: Path) -> list[str]:
@@ -118,7 +154,7 @@ def regression_points(paths: Sequence[Path], settings=None, seed: int = FIT_SEED
                       progress: Callable[[int], None] | None = None,
                       noise_scales: Sequence[float] | None = None) -> pd.DataFrame:
     """Noisy inference on each ground-truth dataset: one row per (dataset, replicate)
-    with A (from the noisy stresses), f_e and theta_e_deg. Noise: add_stress_noise x 1
+    with A (from the noisy stresses), A_true (from the exact ones), f_e and theta_e_deg. Noise: add_stress_noise x 1
     (or x noise_scales[k]) drawn from default_rng([seed, k_offset + k, replicate]) for dataset k."""
     from ..dataset import Dataset
     from ..inference import InferenceSettings, infer
@@ -138,6 +174,7 @@ def regression_points(paths: Sequence[Path], settings=None, seed: int = FIT_SEED
             rows.append({"dataset": path.name, "replicate": rep, "ok": ok, "status": res.solution.status,
                          "noise_scale": scale,
                          "A": stress_amplitude(noisy, scale * NOISE_DIAGONAL * exact.youngs_modulus_pa),
+                         "A_true": stress_amplitude(exact, scale * NOISE_DIAGONAL * exact.youngs_modulus_pa),
                          "f_e": fe.f_e, "theta_e_deg": fe.theta_e,
                          "f_e_strong": res.force_errors["above_mean"].f_e,
                          "theta_e_strong_deg": res.force_errors["above_mean"].theta_e,
@@ -148,8 +185,11 @@ def regression_points(paths: Sequence[Path], settings=None, seed: int = FIT_SEED
 
 
 def write_own_fit(points: pd.DataFrame, fit_path: Path = OWN_FIT, points_path: Path = OWN_POINTS) -> RegressionFit:
-    fit = fit_from_points(points[points["ok"]], str(fit_path.relative_to(REPO)) if fit_path.is_relative_to(REPO)
-                          else str(fit_path))
+    """Fit on A_true over the successful points, write the points (CSV) and the fit (JSON)."""
+    def rel(path: Path) -> str:
+        return str(path.relative_to(REPO)) if path.is_relative_to(REPO) else str(path)
+
+    fit = fit_from_points(points[points["ok"]], rel(fit_path), points_path=rel(points_path))
     fit_path.parent.mkdir(parents=True, exist_ok=True)
     points.to_csv(points_path, index=False)
     fit_path.write_text(json.dumps({**fit.to_dict(), "seed": FIT_SEED, "replicates": FIT_REPLICATES,

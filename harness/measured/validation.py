@@ -21,8 +21,10 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from ..analysis.regression_fit import BANDS
 from ..errors import UserError
-from .regression import (OWN_FIT, OWN_POINTS, REPO, RegressionFit, fit_from_points, grid_names,
+from .recommend import RECOMMENDATION, advice_text, write_recommendations
+from .regression import (OWN_FIT, OWN_POINTS, REPO, RegressionFit, fit_from_points, fit_points, grid_names,
                          load_regression, regression_points, write_own_fit)
 
 log = logging.getLogger(__name__)
@@ -74,7 +76,7 @@ def validate_one(path: Path, k: int, replicates: int, fit: RegressionFit | None,
     fraction = (noise_scale * NOISE_DIAGONAL, noise_scale * NOISE_OFF_DIAGONAL)
     with tempfile.TemporaryDirectory() as tmp:
         data = read_measured(export_measured(noisy, Path(tmp) / path.name, noise_fraction=fraction))
-    res = run_measured(data, replicates=replicates, seed=k, regression=fit)
+    res = run_measured(data, replicates=replicates, seed=k, regression=fit, recommendation=None)
     true = force_errors_by_class(res.forces_n, exact.force_n, exact.contact_normal)
     mc = res.montecarlo
     row: dict[str, Any] = {"dataset": path.name, **_meta(path), "noise_scale": noise_scale,
@@ -89,6 +91,9 @@ def validate_one(path: Path, k: int, replicates: int, fit: RegressionFit | None,
     if fit is not None:
         row["f_e_reg"] = float(fit.f_e(res.A))
         row["theta_e_reg"] = float(fit.theta_e_deg(res.A))
+        if fit.has_best:
+            row["f_e_best"] = float(fit.best("f_e", res.A))
+            row["theta_e_best"] = float(fit.best("theta_e_deg", res.A))
     err = np.abs(magnitude_errors(res.forces_n, exact.force_n))
     row["coverage_2rmse"] = float(np.mean(err <= 2 * mc.magnitude_rmse_n))
     row["mc_failed"] = mc.n_failed
@@ -167,7 +172,7 @@ def run_validation(out: Path | None = None, replicates: int = 8, refit: bool = F
         if fit is None:
             d = json.loads(fit_path.read_text())
             fit = RegressionFit(**{k: d[k] for k in RegressionFit.__dataclass_fields__ if k in d})
-        points = pd.read_csv(points_path) if points_path.is_file() else None
+        points = fit_points(fit)  # the table this fit was made on, for the leave-one-out refits
         key = "dataset"
     else:
         points = pd.concat(_pool_map(_points_one, jobs, workers, progress, "regression fit"), ignore_index=True)
@@ -180,13 +185,16 @@ def run_validation(out: Path | None = None, replicates: int = 8, refit: bool = F
     table = pd.DataFrame(rows)
     table["case"] = np.arange(len(table))
     if points is not None and fit is not None:  # leave-one-out regression: the fit never saw this case
-        loo_f, loo_t = [], []
+        loo = {c: [] for c in ("f_e_reg_loo", "theta_e_reg_loo", "f_e_best_loo", "theta_e_best_loo")}
         for _, r in table.iterrows():
             rest = points[(points[key] != r[key]) & points["ok"]]
-            f = fit_from_points(rest, "leave-one-out")
-            loo_f.append(float(f.f_e(r["A"])))
-            loo_t.append(float(f.theta_e_deg(r["A"])))
-        table["f_e_reg_loo"], table["theta_e_reg_loo"] = loo_f, loo_t
+            f = fit_from_points(rest, "leave-one-out", on=fit.A_column, loo=False, chosen=fit.chosen or None)
+            loo["f_e_reg_loo"].append(float(f.f_e(r["A"])))
+            loo["theta_e_reg_loo"].append(float(f.theta_e_deg(r["A"])))
+            loo["f_e_best_loo"].append(float(f.best("f_e", r["A"])) if f.has_best else np.nan)
+            loo["theta_e_best_loo"].append(float(f.best("theta_e_deg", r["A"])) if f.has_best else np.nan)
+        for c, v in loo.items():
+            table[c] = v
     table = table.sort_values("A").reset_index(drop=True)
     out.mkdir(parents=True, exist_ok=True)
     stem = "validation" if mode == "grid" else f"sweep_{path.name}"
@@ -195,7 +203,10 @@ def run_validation(out: Path | None = None, replicates: int = 8, refit: bool = F
             + ("shipped E x P grid, stress noise x 1" if mode == "grid" else
                f"{path.name}, stress noise scaled to span A") + ")\n\n"
             f"Regression: {fit.source if fit else 'none'}; Monte-Carlo: {replicates} replicates per case.\n\n")
-    (out / f"{stem}.md").write_text(head + table_markdown(table))
+    rec = None
+    if mode == "grid":
+        rec = write_recommendations(table, out / RECOMMENDATION.name, f"{out.name}/{stem}.csv")
+    (out / f"{stem}.md").write_text(head + table_markdown(table) + recommendation_markdown(rec))
     plot_validation(table, fit, out / f"{stem}.png",
                     "DEM E x P grid, stress noise" if mode == "grid" else f"{path.name}, noise scaled over A")
     if mode == "sweep":
@@ -216,16 +227,31 @@ def _ratio(est, true):
         return np.asarray(est, float) / np.asarray(true, float)
 
 
+def recommendation_markdown(rec: dict[str, Any] | None) -> str:
+    """The per-band advice that infer-measured prints (recommendation.json), as Markdown."""
+    if rec is None:
+        return ""
+    lines = ["Which estimate to trust, by band of A (written to `recommendation.json`, printed by "
+             f"`harness infer-measured`; rule: {rec['rule']}):", "",
+             "| A band | n | f_e | theta_e |", "|---|---|---|---|"]
+    for b in rec["bands"]:
+        cells = [advice_text(b[q], b["n_cases"]) if q in b else "-" for q in ("f_e", "theta_e")]
+        lines.append(f"| {b['band']} | {b['n_cases']} | " + " | ".join(cells) + " |")
+    return "\n".join(lines + [""]) + "\n"
+
+
 def table_markdown(t: pd.DataFrame) -> str:
-    cols = ["dataset", "A", "f_e_true", "f_e_reg", "f_e_reg_loo", "f_e_mc", "theta_e_true", "theta_e_reg",
-            "theta_e_reg_loo", "theta_e_mc", "f_e_true_strong", "f_e_mc_strong", "theta_e_true_strong",
+    cols = ["dataset", "A", "f_e_true", "f_e_reg", "f_e_reg_loo", "f_e_best_loo", "f_e_mc", "theta_e_true",
+            "theta_e_reg", "theta_e_reg_loo", "theta_e_best_loo", "theta_e_mc", "f_e_true_strong", "f_e_mc_strong", "theta_e_true_strong",
             "theta_e_mc_strong", "coverage_2rmse"]
     cols = [c for c in cols if c in t]
     lines = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
     for _, r in t.iterrows():
         lines.append("| " + " | ".join(str(r[c]) if c == "dataset" else f"{r[c]:.3g}" for c in cols) + " |")
-    lines += ["", "f_e: fraction of the mean true force; theta_e: degrees. `_reg`: regression on A (in-sample "
-              "fit); `_reg_loo`: the same fit without this dataset's points; `_mc`: Monte-Carlo; `_strong`: "
+    lines += ["", "f_e: fraction of the mean true force; theta_e: degrees. `_reg`: regression on A, paper's form "
+              "(in-sample fit); `_reg_loo`: the same fit without this dataset's points; `_best_loo`: the better "
+              "form chosen on the Fig. 17 data (harness.analysis.regression_fit), refitted without this dataset's "
+              "points; `_mc`: Monte-Carlo; `_strong`: "
               "contacts with |f| > <|f|> (true forces for `_true`, inferred forces for `_mc`). coverage_2rmse: "
               "fraction of contacts whose true magnitude error is within 2 x the Monte-Carlo rms error.", ""]
     lines += summary_lines(t)
@@ -234,9 +260,9 @@ def table_markdown(t: pd.DataFrame) -> str:
 
 def summary_lines(t: pd.DataFrame) -> list[str]:
     """Median |estimate/true - 1| per estimate, in A bands."""
-    bands = [(0, 0.1), (0.1, 1), (1, 10), (10, np.inf)]
-    est = [c for c in ("f_e_reg", "f_e_reg_loo", "f_e_mc", "theta_e_reg", "theta_e_reg_loo", "theta_e_mc",
-                       "f_e_mc_strong", "theta_e_mc_strong") if c in t]
+    bands = list(zip(BANDS[:-1], BANDS[1:]))
+    est = [c for c in ("f_e_reg", "f_e_reg_loo", "f_e_best_loo", "f_e_mc", "theta_e_reg", "theta_e_reg_loo",
+                       "theta_e_best_loo", "theta_e_mc", "f_e_mc_strong", "theta_e_mc_strong") if c in t]
     head = ["A band", "n"] + [f"{c}/true" for c in est]
     lines = ["Median and worst ratio estimate / true, by band of A:", "",
              "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
@@ -246,7 +272,8 @@ def summary_lines(t: pd.DataFrame) -> list[str]:
             continue
         cells = [f"[{lo:g}, {hi:g})", str(len(s))]
         for c in est:
-            truth = s[c.replace("_reg_loo", "_true").replace("_reg", "_true").replace("_mc", "_true")]
+            truth = s[c.replace("_reg_loo", "_true").replace("_best_loo", "_true").replace("_reg", "_true")
+                      .replace("_mc", "_true")]
             r = _ratio(s[c], truth)
             worst = r[np.nanargmax(np.abs(np.log(r)))] if np.isfinite(r).any() else np.nan
             cells.append(f"{np.nanmedian(r):.2f} ({worst:.2f})")
@@ -279,10 +306,18 @@ def plot_validation(t: pd.DataFrame, fit: RegressionFit | None, path: Path,
                        edgecolors="C1", s=40, label=f"Monte-Carlo ({geom})")
             if f"{q}_reg_loo" in s:
                 rx.scatter(s["A"], _ratio(s[f"{q}_reg_loo"], s[f"{q}_true"]), marker="x", c="C0", s=22,
-                           label="regression (LOO)" if geom == t["geometry"].iloc[0] else None)
+                           label="regression, paper's form (LOO)" if geom == t["geometry"].iloc[0] else None)
+            if f"{q}_best_loo" in s:
+                ax.scatter(s["A"], s[f"{q}_best_loo"], marker="+", c="C3", s=30,
+                           label="regression, better form, LOO" if geom == t["geometry"].iloc[0] else None)
+                rx.scatter(s["A"], _ratio(s[f"{q}_best_loo"], s[f"{q}_true"]), marker="+", c="C3", s=30,
+                           label="regression, better form (LOO)" if geom == t["geometry"].iloc[0] else None)
         if fit is not None:
             ax.plot(grid, fit.f_e(grid) if q == "f_e" else fit.theta_e_deg(grid), "C0-", lw=1,
-                    label="regression fit")
+                    label="regression fit, paper's form")
+            if fit.has_best:
+                ax.plot(grid, fit.best("f_e" if q == "f_e" else "theta_e_deg", grid), "C3--", lw=1,
+                        label="regression fit, better form")
         ax.set_xscale("log")
         if q == "f_e":
             ax.set_yscale("log")

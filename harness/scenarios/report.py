@@ -7,6 +7,7 @@ import json
 from pathlib import Path
 from typing import Any
 
+from ..analysis.regression_fit import report_lines as regression_report_lines
 from .spec import Scenario, find_scenarios
 
 #: metric -> meaning and averaging set (spec section 7)
@@ -94,16 +95,7 @@ def scenario_section(s: Scenario, folder: Path) -> str:
         out += [f"![{s.paper_ref or s.name}]({s.name}/figure.png)", ""]
     extras = prov.get("extras", {})
     if "regression" in extras:
-        reg = extras["regression"]
-        lin, th = reg["f_e = a A"], reg["theta_e = b - c / (A + d)"]
-        out += [f"Fit over {reg['n_points']} points on `{reg.get('A_column', 'A')}` "
-                "(1-sigma from the curve_fit covariance):", "",
-                f"- f_e = a A: a = {lin['a']:.4g} ± {lin['a_sd']:.2g} (R² = {lin['r2']:.3f})"]
-        if "b" in th:
-            out.append(f"- theta_e = b - c/(A + d): b = {th['b']:.4g} ± {th['b_sd']:.2g}, "
-                       f"c = {th['c']:.4g} ± {th['c_sd']:.2g}, d = {th['d']:.4g} ± {th['d_sd']:.2g} "
-                       f"(R² = {th['r2']:.3f})")
-        out.append("")
+        out += regression_report_lines(extras["regression"])
     gauss = {k: v for k, v in extras.items() if k.endswith("_gaussian_sd")}
     for k, v in gauss.items():
         out.append(f"- zero-mean Gaussian fit of `{k[:-12]}`: sd = " + ", ".join(f"{g}: {x:.3g}" for g, x in v.items()))
