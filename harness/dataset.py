@@ -18,6 +18,7 @@ import pandas as pd
 
 from .conventions import WALL
 from .dataset_schema import FORMAT_VERSION, STRESS_COLUMNS, DatasetError, read_dataset
+from .parquet_files import write_parquet
 from .table_checks import positions_in
 
 __all__ = ["Dataset", "DatasetError", "FORMAT_VERSION", "STRESS_COLUMNS", "positions_in"]
@@ -131,11 +132,11 @@ class Dataset:
              "nx": self.wall_normal[:, 0], "ny": self.wall_normal[:, 1], "nz": self.wall_normal[:, 2],
              "x": self.wall_point_m[:, 0], "y": self.wall_point_m[:, 1], "z": self.wall_point_m[:, 2]}
         )
-        opts = dict(index=False, compression="zstd")
-        particles.to_parquet(folder / "particles.parquet", **opts)
-        contacts.to_parquet(folder / "contacts.parquet", **opts)
-        walls.to_parquet(folder / "walls.parquet", **opts)
-        meta = {"format_version": FORMAT_VERSION, **self.meta}
+        write_parquet(particles, folder / "particles.parquet")
+        write_parquet(contacts, folder / "contacts.parquet")
+        write_parquet(walls, folder / "walls.parquet")
+        counts = {"particles": self.n_particles, "contacts": self.n_contacts, "walls": len(self.wall_name)}
+        meta = {"format_version": FORMAT_VERSION, **self.meta, "counts": counts}
         (folder / "dataset.json").write_text(json.dumps(meta, indent=2, sort_keys=True) + "\n")
         return folder
 

@@ -74,19 +74,15 @@ SCHEMA: dict[str, tuple[Column, ...]] = {
         Column("wall", "string", "", "a name in the walls table when q = -1, else empty"),
         *_xyz("", "m", f"contact point; finite, within {POINT_TOLERANCE:g} radii of the surface of p and of "
                        "q (of the wall's plane)"),
-        Column("nx", "float64", "", "unit normal (to 1e-6) pointing into p; finite"),
-        Column("ny", "float64", "", "(with nx)"),
-        Column("nz", "float64", "", "(with nx)"),
+        *(Column(f"n{c}", "float64", "", "unit normal (to 1e-6) pointing into p; finite") for c in "xyz"),
         Column("mu", "float64", "", "friction coefficient used in the constraints; finite, >= 0"),
         *_xyz("f", "N", "the force on p by q; all three or none (measured data); finite; repulsive "
                         "(f . n > 0) for most contacts", required=False),
-        Column("virtual", "bool", "", "optional: over-detected contact (true force 0)", required=False),
+        Column("virtual", "bool", "", "over-detected contact (true force 0)", required=False),
     ),
     "walls": (
         Column("name", "string", "", "non-empty, unique"),
-        Column("nx", "float64", "", "unit normal (to 1e-6) pointing into the packing; finite"),
-        Column("ny", "float64", "", "(with nx)"),
-        Column("nz", "float64", "", "(with nx)"),
+        *(Column(f"n{c}", "float64", "", "unit normal (to 1e-6) pointing into the packing; finite") for c in "xyz"),
         *_xyz("", "m", "a point of the plane; finite"),
     ),
 }
@@ -107,11 +103,21 @@ SIDECAR_KEYS: tuple[tuple[str, str, str, str, bool], ...] = (
 
 
 def schema_markdown() -> str:
-    """The schema as a Markdown table (the README's dataset-format table is this text)."""
+    """The schema as a Markdown table (the README's dataset-format table is this text);
+    consecutive columns with the same type, unit and rule share a row."""
     lines = ["| file | column | type | unit | rule |", "|---|---|---|---|---|"]
     for table, columns in SCHEMA.items():
+        groups: list[list[Column]] = []
         for c in columns:
-            lines.append(f"| `{table}.parquet` | `{c.name}` | {c.dtype} | {c.unit} | "
+            last = groups[-1][0] if groups else None
+            if last is not None and (last.dtype, last.unit, last.rule, last.required) == (c.dtype, c.unit, c.rule, c.required):
+                groups[-1].append(c)
+            else:
+                groups.append([c])
+        for g in groups:
+            c = g[0]
+            names = " ".join(f"`{x.name}`" for x in g)
+            lines.append(f"| `{table}.parquet` | {names} | {c.dtype} | {c.unit} | "
                          f"{'' if c.required else 'optional; '}{c.rule} |")
     for key, kind, unit, rule, required in SIDECAR_KEYS:
         lines.append(f"| `{SIDECAR}` | `{key}` | {kind} | {unit} | {'required; ' if required else ''}{rule} |")
@@ -162,14 +168,13 @@ def read_sidecar(path: Path) -> dict[str, Any]:
                 ok = value > 0 if rule.endswith("> 0") else value >= 0
         if not ok:
             raise DatasetError(f"{path}: key {key!r} = {json.dumps(value)} breaks the rule: {kind}, {rule}")
-    meta = dict(meta)
-    meta.pop("format_version", None)
     return meta
 
 
 # ---- tables -----------------------------------------------------------------------------
 
-def _read(folder: Path, kind: str, required: bool = True) -> Table | None:
+def _read(folder: Path, kind: str, counts: dict[str, int], required: bool = True) -> Table | None:
+    """Read one table, check its columns (names, Parquet types) and its row count."""
     path = find_table(folder, kind, DatasetError, required=required, formats=_FORMATS)
     if path is None:
         return None
@@ -192,8 +197,11 @@ def _read(folder: Path, kind: str, required: bool = True) -> Table | None:
             if c.name in frame.columns and c.dtype in ("int64", "float64"):
                 s = frame[c.name]
                 if not pd.api.types.is_numeric_dtype(s) or pd.api.types.is_bool_dtype(s):
-                    table.fail(np.ones(len(s), bool), f"column {c.name!r} is stored as {s.dtype}, "
-                                                      f"not as numbers ({c.dtype}{', ' + c.unit if c.unit else ''})")
+                    raise DatasetError(f"{path}: column {c.name!r} is stored as {s.dtype}, not as numbers "
+                                       f"({c.dtype}{', ' + c.unit if c.unit else ''})")
+    if kind in counts and counts[kind] != len(frame):
+        raise DatasetError(f"{path}: {len(frame)} rows, but {SIDECAR} says counts.{kind} = {counts[kind]} "
+                           "(a truncated or mixed-up table?)")
     return table
 
 
@@ -233,9 +241,11 @@ def read_dataset(folder: str | Path):
     if not sidecar.is_file():
         raise DatasetError(f"{folder}: not a dataset folder ({SIDECAR} is missing)")
     meta = read_sidecar(sidecar)
+    counts = meta.pop("counts", {})  # properties of the files, not of the dataset
+    meta.pop("format_version", None)
 
     # ---- particles
-    pt = _read(folder, "particles")
+    pt = _read(folder, "particles", counts)
     if not len(pt.frame):
         raise DatasetError(f"{pt.path}: no particles (the table has no rows)")
     pid = _integers(pt, "id")
@@ -249,7 +259,7 @@ def read_dataset(folder: str | Path):
     stress = np.column_stack([pt.numbers(c, allow_blank=True) for c in STRESS_COLUMNS])
 
     # ---- walls
-    wt = _read(folder, "walls", required=False)
+    wt = _read(folder, "walls", counts, required=False)
     wall_name: tuple[str, ...] = ()
     wall_normal, wall_point = np.zeros((0, 3)), np.zeros((0, 3))
     if wt is not None and len(wt.frame):
@@ -262,7 +272,7 @@ def read_dataset(folder: str | Path):
         wall_point = np.column_stack([wt.numbers(c) for c in "xyz"])
 
     # ---- contacts: bodies
-    ct = _read(folder, "contacts")
+    ct = _read(folder, "contacts", counts)
     if not len(ct.frame):
         raise DatasetError(f"{ct.path}: no contacts (the table has no rows); nothing to infer")
     p_id, q_id = _integers(ct, "p"), _integers(ct, "q")
@@ -327,14 +337,7 @@ def read_dataset(folder: str | Path):
             raise DatasetError(f"{ct.path}: give all of fx, fy, fz or none of them (found {', '.join(force_cols)})")
         force = np.column_stack([ct.numbers(c) for c in force_cols])
 
-    # ---- counts and conventions
-    for kind, table in (("particles", pt), ("contacts", ct), ("walls", wt)):
-        present, n = _lookup(meta, f"counts.{kind}")
-        rows = 0 if table is None else len(table.frame)
-        if present and n != rows:
-            where = table.path if table is not None else folder / f"{kind}.parquet"
-            raise DatasetError(f"{where}: {rows} rows, but {SIDECAR} says counts.{kind} = {n} "
-                               "(a truncated or mixed-up table?)")
+    # ---- conventions
     error, warning = stress_sign_problem(stress)
     if error:
         raise DatasetError(f"{pt.path}: {error}")
