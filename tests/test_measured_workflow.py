@@ -174,3 +174,49 @@ def test_export_of_deep_overlaps_reads_back(tmp_path):
     assert "contact_point_tolerance = " in (folder / "measured.toml").read_text()
     assert read_measured(folder).dataset.n_contacts == ds.n_contacts
     assert DEFAULT_POINT_TOLERANCE < 0.6
+
+
+def _measured_example():
+    return read_measured(EXAMPLE)
+
+
+def test_extrapolation_warning_uses_the_range_the_fit_was_made_on():
+    # A_true (what the fit uses) stops at 0.1; the noisy A column reaches past the example's A = 0.23
+    A_true = np.repeat(np.geomspace(1e-3, 0.1, 6), 2)
+    pts = pd.DataFrame({"dataset": np.repeat(list("abcdef"), 2), "A_true": A_true, "A": A_true * 20,
+                        "f_e": 0.5 * A_true**0.8, "theta_e_deg": 28 - 9 / (A_true + 0.35)})
+    fit = fit_from_points(pts, "synthetic")
+    data = _measured_example()
+    res = run_measured(data, replicates=0, regression=fit, recommendation=None)
+    assert 0.1 < res.A < pts["A"].max()
+    assert any("outside the range of A the regression was fitted on" in w and "A_true" in w for w in res.warnings)
+    wide = fit_from_points(pts.assign(A_true=pts["A_true"] * 10), "synthetic")
+    res = run_measured(data, replicates=0, regression=wide, recommendation=None)
+    assert not any("outside the range" in w for w in res.warnings)
+    s = res.summary()
+    assert s["f_e_regression_best"] == pytest.approx(float(wide.best("f_e", res.A)))
+    assert s["A_interval"][0] < s["A"] < s["A_interval"][1]
+
+
+def test_infer_measured_says_which_estimate_to_trust(tmp_path, monkeypatch, capsys):
+    from harness.measured import recommend, regression
+
+    A = np.array([0.01, 0.05, 0.2, 0.3, 0.6, 3.0])
+    true = np.array([0.02, 0.06, 0.2, 0.3, 0.5, 2.0])
+    table = pd.DataFrame({"A": A, "f_e_true": true, "f_e_mc": true * 1.05, "f_e_reg_loo": true * 0.3,
+                          "f_e_best_loo": true * 0.9, "theta_e_true": 10.0, "theta_e_mc": 12.0,
+                          "theta_e_reg_loo": 10.2, "theta_e_best_loo": 10.4})
+    recommend.write_recommendations(table, tmp_path / "recommendation.json", "synthetic")
+    monkeypatch.setattr(recommend, "RECOMMENDATION", tmp_path / "recommendation.json")
+    monkeypatch.setattr(regression, "FIG17_PROVENANCE", tmp_path / "absent.json")
+    monkeypatch.setattr(regression, "OWN_FIT", tmp_path / "absent.json")
+    args = ["infer-measured", str(EXAMPLE), "--replicates", "2", "--out", str(tmp_path / "o"), "--no-progress"]
+    assert main(args) == 0
+    out = capsys.readouterr().out
+    assert "which to trust (DEM validation, A in [0.1, 1)):" in out
+    assert "f_e: trust the Monte-Carlo (estimate/true over 3 DEM cases: median 1.05, worst 1.05)" in out
+    assert "theta_e: trust the regression (paper's form)" in out
+    assert main(args + ["--json"]) == 0
+    rep = json.loads(capsys.readouterr().out)
+    assert rep["recommendation"]["band"] == "[0.1, 1)" and rep["recommendation"]["f_e"]["use"] == "montecarlo"
+    assert rep["f_e_regression"] is None and rep["f_e_regression_best"] is None

@@ -70,13 +70,16 @@ def recommendations(table: pd.DataFrame) -> dict[str, Any]:
             "bands": bands}
 
 
-def write_recommendations(table: pd.DataFrame, path: Path = RECOMMENDATION, source: str = "") -> dict[str, Any]:
+def write_recommendations(table: pd.DataFrame, path: Path, source: str = "") -> dict[str, Any]:
+    """recommendations(table) with the name of the table it came from, written as JSON to ``path``."""
     rec = {**recommendations(table), "source": source}
     path.write_text(json.dumps(rec, indent=2) + "\n")
     return rec
 
 
-def load_recommendations(path: Path = RECOMMENDATION) -> dict[str, Any] | None:
+def load_recommendations(path: Path | None = None) -> dict[str, Any] | None:
+    """The stored advice (default RECOMMENDATION), or None when the validation has not been run."""
+    path = path or RECOMMENDATION
     if not path.is_file():
         return None
     try:
