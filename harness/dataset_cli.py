@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import difflib
 import json
 from pathlib import Path
 
@@ -22,7 +23,9 @@ def dataset_info(ds: Dataset) -> dict:
     ops = build_operators(ds)
     loading = ds.meta.get("loading", {})
     return {
-        "name": ds.meta.get("name"),
+        "name": ds.meta.get("name") or _derived_name(ds.meta),
+        "name_source": "dataset.json" if ds.meta.get("name") else
+                       "derived from geometry, E and P (the dataset has no name: a `harness dem run` stage)",
         "n_particles": ds.n_particles,
         "n_contacts": ds.n_contacts,
         "n_wall_contacts": int(ds.is_wall_contact.sum()),
@@ -44,8 +47,17 @@ def dataset_info(ds: Dataset) -> dict:
     }
 
 
+def _derived_name(meta: dict) -> str | None:
+    """``<geometry>_E<E>GPa_P<P>MPa`` for a dataset saved without a name (a `harness dem run` stage)."""
+    loading, materials = meta.get("loading", {}), meta.get("materials", {})
+    if not {"geometry", "pressure_pa"} <= set(loading) or "youngs_modulus_pa" not in materials:
+        return None
+    return f"{loading['geometry']}_E{materials['youngs_modulus_pa'] / 1e9:g}GPa_P{loading['pressure_pa'] / 1e6:g}MPa"
+
+
 def shipped_datasets(root: Path = SHIPPED) -> list[dict]:
-    """The datasets under ``root`` (name, path, geometry, pressure, E, N), sorted by name."""
+    """The datasets under ``root`` (name, path, geometry, pressure, E, N), sorted by geometry, then
+    numerically by N, size ratio, E and P (not as text, where E100 would come before E10)."""
     out = []
     for sidecar in sorted(root.glob("*/dataset.json")):
         meta = json.loads(sidecar.read_text())
@@ -59,7 +71,8 @@ def shipped_datasets(root: Path = SHIPPED) -> list[dict]:
             "size_ratio": meta["provenance"]["dem_config"]["size_ratio"],
             "equilibrium_residual": meta.get("equilibrium", {}).get("equilibrium_residual"),
         })
-    return out
+    return sorted(out, key=lambda r: (r["geometry"], r["n_particles"], r["size_ratio"], r["youngs_modulus_pa"],
+                                      r["pressure_pa"], r["name"]))
 
 
 def resolve_dataset(name_or_path: str) -> Path:
@@ -69,9 +82,15 @@ def resolve_dataset(name_or_path: str) -> Path:
         return path
     if (SHIPPED / name_or_path / "dataset.json").is_file():
         return SHIPPED / name_or_path
-    names = ", ".join(d["name"] for d in shipped_datasets()[:6])
+    stages = sorted(path.glob("stage*/dataset.json")) if path.is_dir() else []
+    if stages:  # a `harness dem run` folder: its datasets are its stages
+        raise UserError(f"{path} is a DEM run folder; its datasets are "
+                        + ", ".join(str(s.parent) for s in stages))
+    known = [d["name"] for d in shipped_datasets()]
+    close = difflib.get_close_matches(name_or_path, known, n=3, cutoff=0.6)
+    hint = f"did you mean {', '.join(close)}?" if close else f"e.g. {', '.join(known[:4])}"
     raise UserError(f"{name_or_path}: not a dataset folder nor a shipped dataset name "
-                    f"(`harness dataset list` shows them, e.g. {names})")
+                    f"(`harness dataset list` shows them; {hint})")
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -85,15 +104,16 @@ def register(sub: argparse._SubParsersAction) -> None:
     info = dsub.add_parser("info", help="counts, coordination and equilibrium of one dataset",
                            description="Print counts, coordination and equilibrium figures of a dataset.")
     info.add_argument("path", help="dataset folder or shipped dataset name")
-    info.add_argument("--json", action="store_true")
+    info.add_argument("--json", action="store_true", help="print a JSON object")
     info.set_defaults(func=_info)
     build = dsub.add_parser("build", help="run LIGGGHTS for the shipped datasets (cached)",
                             description="Run (or take from the cache) every LIGGGHTS run listed in "
                             "liggghts_inputs/datasets.toml and write its stages to datasets/.")
-    build.add_argument("--out", type=Path, default=SHIPPED)
+    build.add_argument("--out", type=Path, default=SHIPPED, help="datasets folder (default: the shipped datasets/)")
     build.add_argument("--jobs", type=int, default=2, help="LIGGGHTS runs at once")
-    build.add_argument("--only", help="only runs whose name contains this text")
-    build.add_argument("--cache", type=Path, default=None)
+    build.add_argument("--only", help="only runs whose dataset names contain this text (no match: an error)")
+    build.add_argument("--cache", type=Path, default=None,
+                       help="LIGGGHTS run cache (default: $HARNESS_DEM_CACHE or ./runs)")
     build.add_argument("--rebuild", action="store_true", help="re-run runs whose datasets are already there")
     build.set_defaults(func=_build)
     ds.set_defaults(func=lambda args: ds.print_help() or 2)
@@ -117,6 +137,9 @@ def _list(args: argparse.Namespace) -> int:
         print(f"\nleft out ({args.root / LEFT_OUT_FILE}):")
         for name, entry in left_out.items():
             print(f"  {name}: {entry['reason'].splitlines()[0]}")
+    elif rows:
+        print(f"\nleft out: none (no {LEFT_OUT_FILE} in {args.root}; it is written only when a listed run "
+              "is never brought to rest)")
     return 0
 
 
@@ -137,6 +160,8 @@ def _build(args: argparse.Namespace) -> int:
     results = build_datasets(args.out, cache_dir=args.cache or DEFAULT_CACHE, jobs=args.jobs, only=args.only,
                              rebuild=args.rebuild)
     failed = {k: v for k, v in results.items() if v and v[0].startswith("FAILED")}
+    if not results:
+        print(f"nothing to build: every matching run is already in {args.out} (--rebuild re-runs them)")
     for label, names in results.items():
         print(f"{label}: {', '.join(names)}")
     return 1 if failed else 0

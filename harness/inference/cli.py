@@ -14,27 +14,50 @@ import pandas as pd
 from ..dataset import Dataset
 from ..errors import UserError
 from .api import InferenceSettings, infer
+from .problem import DEFAULT_LAMBDA
 
 
 def register(subparsers) -> None:
     p = subparsers.add_parser("infer", help="infer contact forces from particle stresses",
                               description=__doc__)
     p.add_argument("dataset", metavar="DATASET", help="dataset folder, or the name of a shipped dataset")
-    p.add_argument("--method", type=int, choices=(1, 2, 3), default=3)
+    p.add_argument("--method", type=int, choices=(1, 2, 3), default=3,
+                   help="1: stresses only; 2: equilibrium as a weighted term; 3: the paper's (default)")
     p.add_argument("--norm", type=int, choices=(1, 2), default=2, help="norm j of Eq. 12")
     p.add_argument("--lambda", dest="lam", type=float, default=None,
-                   help="weight of the equilibrium term (default 1; not for method 1)")
-    p.add_argument("--objective", choices=("norm", "squared"), default="norm")
-    p.add_argument("--cone", choices=("soc", "pyramid"), default="soc")
+                   help="weight of the equilibrium term (default 1; not for method 1); --json shows the value used")
+    p.add_argument("--objective", choices=("norm", "squared"), default="norm",
+                   help="norm: the literal sum of unsquared norms of Eq. 12 (default); squared: the Gaussian QP")
+    p.add_argument("--cone", choices=("soc", "pyramid"), default="soc",
+                   help="friction constraint: exact Coulomb cone (soc, default) or a pyramid of --facets facets")
     p.add_argument("--facets", type=int, default=8, help="pyramid facets")
-    p.add_argument("--solver", default="clarabel")
-    p.add_argument("--tol", type=float, default=1e-8)
+    p.add_argument("--solver", default="clarabel", help="solver back-end (default clarabel; osqp for QPs)")
+    p.add_argument("--tol", type=float, default=1e-8, help="solver tolerance, gap and feasibility (default 1e-8)")
     p.add_argument("--stress-noise", type=float, default=0.0, metavar="SCALE",
                    help="add Gaussian stress noise (std E*1e-4 diag, E*5e-5 off-diag) x SCALE")
     p.add_argument("--seed", type=int, default=0, help="seed of the noise generator")
     p.add_argument("--json", action="store_true", help="print the report as JSON")
-    p.add_argument("--out", type=Path, help="write the inferred forces to this CSV file")
+    p.add_argument("--out", type=Path, help="write the inferred forces to this CSV file (contact, p, q, wall, fx, fy, fz in N)")
     p.set_defaults(func=run)
+
+
+def forces_table(ds: Dataset, forces_n: np.ndarray) -> pd.DataFrame:
+    """One row per contact: ``contact`` (row of contacts.parquet), ``p``, ``q`` (-1 for a wall),
+    ``wall`` (its name, empty for a pair) and the force on p by q, ``fx fy fz`` (N)."""
+    wall = ds.is_wall_contact
+    names = np.array(tuple(ds.wall_name) + ("",), dtype=object)
+    return pd.DataFrame({"contact": np.arange(ds.n_contacts),
+                         "p": ds.particle_id[ds.contact_p],
+                         "q": np.where(wall, -1, ds.particle_id[np.where(wall, 0, ds.contact_q)]),
+                         "wall": names[np.where(wall, ds.contact_wall, -1)],
+                         "fx": forces_n[:, 0], "fy": forces_n[:, 1], "fz": forces_n[:, 2]})
+
+
+def _writable(path: Path) -> Path:
+    if path.is_dir():
+        raise UserError(f"--out {path}: a folder; give a file name such as {path / 'forces.csv'}")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    return path
 
 
 def _clean(obj):
@@ -57,7 +80,10 @@ def run(args: argparse.Namespace) -> int:
         if args.stress_noise < 0:
             raise UserError("--stress-noise must be >= 0")
         ds = add_stress_noise(ds, args.stress_noise, np.random.default_rng(args.seed))
-    settings = InferenceSettings(method=args.method, norm=args.norm, lam=args.lam,
+    if args.lam is not None and args.method == 1:
+        raise UserError("--lambda weighs the equilibrium term of methods 2 and 3; method 1 has none")
+    lam = DEFAULT_LAMBDA[args.method] if args.lam is None and args.method in (2, 3) else args.lam
+    settings = InferenceSettings(method=args.method, norm=args.norm, lam=lam,
                                  objective=args.objective, cone=args.cone, facets=args.facets,
                                  solver=args.solver, tol=args.tol)
     result = infer(ds, settings, require_optimal=False)
@@ -69,13 +95,10 @@ def run(args: argparse.Namespace) -> int:
         print(f"harness infer: warning: {summary['n_unknowns']} unknowns > {summary['n_equations']} equations: "
               "even exact stresses do not pin these forces (many force sets fit equally well)", file=sys.stderr)
     if args.out is not None:
-        f = result.forces_n
-        table = pd.DataFrame({"p": ds.particle_id[ds.contact_p],
-                              "q": np.where(ds.is_wall_contact, -1,
-                                            ds.particle_id[np.maximum(ds.contact_q, 0)]),
-                              "fx": f[:, 0], "fy": f[:, 1], "fz": f[:, 2]})
-        args.out.parent.mkdir(parents=True, exist_ok=True)
-        table.to_csv(args.out, index=False)
+        forces_table(ds, result.forces_n).to_csv(_writable(args.out), index=False)
+        summary["forces_csv"] = str(args.out.resolve())
+        print(f"harness infer: wrote {ds.n_contacts} contact forces (N, on p by q) to {args.out.resolve()}",
+              file=sys.stderr)
     if args.json:
         json.dump(_clean(summary), sys.stdout, indent=2)
         print()

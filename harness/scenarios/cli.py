@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import difflib
 import json
 import os
 import sys
@@ -10,6 +11,7 @@ from pathlib import Path
 
 from ..errors import UserError
 from .cache import PointCache, cache_dir
+from .overrides import apply_overrides, describe, parse_assignment
 from .regenerate import DEFAULT_RESULTS, DEFAULT_SCENARIOS, run_scenarios
 from .spec import Scenario, find_scenarios, load_scenario
 
@@ -24,14 +26,25 @@ def _common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--scenarios-dir", type=Path, default=DEFAULT_SCENARIOS, help="folder of scenario files")
 
 
+def _jobs(text: str) -> int:
+    n = int(text)
+    if n < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1, not {n}")
+    return n
+
+
 def _run_options(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--jobs", "-j", type=int, default=os.cpu_count() or 1, help="points at once (default: all CPUs)")
-    p.add_argument("--executor", choices=("process", "serial", "dask"), default="process")
+    p.add_argument("--jobs", "-j", type=_jobs, default=os.cpu_count() or 1, help="points at once (default: all CPUs)")
+    p.add_argument("--executor", choices=("process", "serial", "dask"), default="process",
+                   help="where points run: a local process pool (default), this process, or a Dask cluster")
     p.add_argument("--scheduler", help="dask scheduler address (default: a local cluster of --jobs workers)")
     p.add_argument("--cache-dir", type=Path, default=None,
                    help="point cache (default: $HARNESS_CACHE_DIR or <repo>/.cache/points)")
     p.add_argument("--no-cache", action="store_true", help="recompute every point and store nothing")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a setting of every named scenario, e.g. --set inference.tol=1e-4 (repeatable; "
+                   "keys: seed, replicates, inference.<field>, sweep.<axis>; a wrong key lists the allowed ones)")
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -51,15 +64,31 @@ def register(sub: argparse._SubParsersAction) -> None:
     rep.add_argument("--out", type=Path, default=None, help="default: <results-dir>/README.md")
     rep.set_defaults(func=_report)
 
-    cmp_ = sub.add_parser("compare", help="flag metrics that drifted from a baseline beyond their spread",
-                          description="Compare fresh results with a baseline results folder; exit 1 on drift.")
-    cmp_.add_argument("--baseline", type=Path, default=DEFAULT_RESULTS)
+    cmp_ = sub.add_parser(
+        "compare", help="did it get worse? rank the metrics that moved from a baseline beyond their spread",
+        description="Rerun the baseline's scenarios now (or read --fresh) and compare every cell with the "
+        "baseline: what got worse (errors: lower is better), what got better, by how much, ranked; with --set, "
+        "also the solve time of the changed settings over the unchanged ones, both timed in this run. "
+        "Exit 0: nothing got worse; 1: something got worse, went missing or got slower; 2: nothing was "
+        "compared (e.g. a mistyped --only name). The direction and the absolute floors are in "
+        "harness/scenarios/compare.py.")
+    cmp_.add_argument("--baseline", type=Path, default=DEFAULT_RESULTS,
+                      help="results folder to compare against (default: the committed results/)")
     cmp_.add_argument("--fresh", type=Path, default=None,
-                      help="a results folder to compare; default: run the baseline's scenarios now into a temp folder")
-    cmp_.add_argument("--only", nargs="*", help="only these scenarios")
-    cmp_.add_argument("--k", type=float, default=1.0, help="drift threshold in replicate sd (default 1)")
-    cmp_.add_argument("--rtol", type=float, default=1e-3, help="relative tolerance floor for spread-free metrics")
-    cmp_.add_argument("--scenarios-dir", type=Path, default=DEFAULT_SCENARIOS)
+                      help="a results folder to compare; default: run the baseline's scenarios now into a "
+                      "temporary folder (removed afterwards)")
+    cmp_.add_argument("--only", nargs="+", metavar="SCENARIO", help="only these scenarios")
+    cmp_.add_argument("--metrics", nargs="+", metavar="METRIC",
+                      help="only these metrics (names or globs, e.g. f_e 'theta_e*' 'sigma_e_*')")
+    cmp_.add_argument("--k", type=float, default=1.0, help="a move must exceed k replicate sd (default 1)")
+    cmp_.add_argument("--rtol", type=float, default=1e-3,
+                      help="... plus this fraction of the larger mean (default 1e-3), plus the metric's absolute floor")
+    cmp_.add_argument("--top", type=int, default=10, help="largest moves listed (default 10; 0: all)")
+    cmp_.add_argument("--time-tol", type=float, default=0.5,
+                      help="with --set: slower when the median same-run solve-time ratio exceeds 1 + this (default 0.5)")
+    cmp_.add_argument("--no-timing", action="store_true",
+                      help="with --set: do not rerun the unchanged settings for the same-run timing (uses the cache)")
+    cmp_.add_argument("--scenarios-dir", type=Path, default=DEFAULT_SCENARIOS, help="folder of scenario files")
     _run_options(cmp_)
     cmp_.set_defaults(func=_compare)
 
@@ -78,10 +107,23 @@ def resolve_scenarios(names: list[str], all_: bool, folder: Path) -> list[Scenar
         if not path.suffix:
             path = folder / f"{n}.toml"
             if not path.is_file():
-                known = ", ".join(p.stem for p in sorted(folder.glob("*.toml"))[:12])
-                raise UserError(f"no scenario {n!r} in {folder} (known: {known} ...)")
+                raise UserError(f"no scenario {n!r} in {folder}" + _close(n, [p.stem for p in folder.glob("*.toml")]))
+        elif not path.is_file():
+            raise UserError(f"{path}: no such scenario file")
         out.append(load_scenario(path))
     return out
+
+
+def _close(name: str, known: list[str]) -> str:
+    """' (did you mean ...?); known: ...' for an unknown name."""
+    close = difflib.get_close_matches(name, known, n=3, cutoff=0.5)
+    return (f" (did you mean {', '.join(close)}?)" if close else "") + f"; known: {', '.join(sorted(known))}"
+
+
+def with_overrides(scenarios: list[Scenario], args) -> list[Scenario]:
+    """The scenarios with the --set overrides applied (validated against each)."""
+    assignments = [parse_assignment(a) for a in args.overrides]
+    return [apply_overrides(s, assignments) if s.kind == "inference" else s for s in scenarios]
 
 
 class _Progress:
@@ -108,8 +150,17 @@ class _Progress:
             self.bar.close()
 
 
-def execute_run(scenarios: list[Scenario], results_dir: Path, args) -> tuple[int, object]:
-    cache = PointCache(None if args.no_cache else cache_dir(args.cache_dir))
+class _TimingCache(PointCache):
+    """Stores what it computes but serves nothing: every point is computed (and timed) in this run."""
+
+    def get(self, key: str, need_arrays: bool = False):
+        return None
+
+
+def execute_run(scenarios: list[Scenario], results_dir: Path, args, *, timed: bool = False) -> tuple[int, object]:
+    """Run the scenarios into results_dir with a progress bar; ``timed``: compute every point now."""
+    folder = None if args.no_cache else cache_dir(args.cache_dir)
+    cache = _TimingCache(folder) if timed else PointCache(folder)
     progress = _Progress(not args.no_progress)
     try:
         regen = run_scenarios(scenarios, results_dir, cache, executor=args.executor, jobs=args.jobs,
@@ -126,11 +177,17 @@ def execute_run(scenarios: list[Scenario], results_dir: Path, args) -> tuple[int
     if summary:
         for rec in summary.failures:
             print(f"  failed: {rec.point.describe()}\n    {rec.outcome.get('error')}", file=sys.stderr)
+    if not regen.written:
+        why = "; ".join(f"{k}: {v}" for k, v in regen.skipped.items()) or "no points"
+        raise UserError(f"no scenario produced results ({why})")
     return (1 if n_fail or regen.skipped else 0), regen
 
 
 def _run(args) -> int:
-    scenarios = resolve_scenarios(args.scenarios, args.all, args.scenarios_dir)
+    scenarios = with_overrides(resolve_scenarios(args.scenarios, args.all, args.scenarios_dir), args)
+    if args.overrides and not (args.results_dir or os.environ.get("HARNESS_RESULTS_DIR")):
+        raise UserError("--set changes the settings: pass --results-dir DIR so that results/ keeps the results "
+                        "of the scenario files as written")
     results_dir = _results_dir(args)
     code, regen = execute_run(scenarios, results_dir, args)
     if args.all:
@@ -174,21 +231,53 @@ def _report(args) -> int:
 
 
 def _compare(args) -> int:
+    import dataclasses
     import tempfile
 
-    from .compare import compare_results, format_drift
+    from .compare import compare_results, format_comparison, timing_ratios
 
     baseline = args.baseline
     if not baseline.is_dir():
         raise UserError(f"{baseline}: no such baseline results folder")
-    names = args.only or sorted(p.parent.name for p in baseline.glob("*/aggregate.csv"))
-    if args.fresh is None:
-        fresh = Path(tempfile.mkdtemp(prefix="harness-fresh-"))
-        scenarios = [load_scenario(args.scenarios_dir / f"{n}.toml") for n in names
-                     if (args.scenarios_dir / f"{n}.toml").is_file()]
-        execute_run(scenarios, fresh, args)
-    else:
-        fresh = args.fresh
-    drifts, missing = compare_results(baseline, fresh, names, k=args.k, rtol=args.rtol)
-    print(format_drift(drifts, missing, baseline, fresh))
-    return 1 if drifts or missing else 0
+    in_baseline = sorted(p.parent.name for p in baseline.glob("*/aggregate.csv"))
+    if not in_baseline:
+        raise UserError(f"{baseline}: no <scenario>/aggregate.csv in the baseline: nothing to compare")
+    for n in args.only or []:
+        if n not in in_baseline:
+            raise UserError(f"--only {n}: not in the baseline {baseline}" + _close(n, in_baseline))
+    names = args.only or in_baseline
+    if args.fresh is not None:
+        if args.overrides:
+            raise UserError("--set needs a fresh run: drop --fresh")
+        if not args.fresh.is_dir():
+            raise UserError(f"{args.fresh}: no such results folder")
+        cmp = compare_results(baseline, args.fresh, names, metrics=args.metrics, k=args.k, rtol=args.rtol)
+        print(format_comparison(cmp, baseline=str(baseline), fresh=str(args.fresh), top=args.top,
+                                timing_note="solve time: not compared (the two folders were timed in different "
+                                "runs; absolute times are not comparable)"))
+        return 1 if cmp.regression else 0
+    missing_files = [n for n in names if not (args.scenarios_dir / f"{n}.toml").is_file()]
+    if missing_files and args.only:
+        raise UserError(f"no scenario file for {', '.join(missing_files)} in {args.scenarios_dir}")
+    scenarios = with_overrides([load_scenario(args.scenarios_dir / f"{n}.toml") for n in names
+                                if n not in missing_files], args)
+    timed = bool(args.overrides) and not args.no_timing
+    suffix = ".reference"
+    with tempfile.TemporaryDirectory(prefix="harness-fresh-") as tmp:
+        fresh = Path(tmp)
+        run_list = scenarios
+        if timed:  # the unchanged settings in the same pool, so both are timed under the same load
+            reference = [load_scenario(s.path) for s in scenarios]
+            run_list = scenarios + [dataclasses.replace(s, name=s.name + suffix) for s in reference]
+        execute_run(run_list, fresh, args, timed=timed)
+        cmp = compare_results(baseline, fresh, [s.name for s in scenarios], metrics=args.metrics, k=args.k,
+                              rtol=args.rtol)
+        cmp.missing += [f"{n}: no scenario file in {args.scenarios_dir}" for n in missing_files]
+        timings = timing_ratios(fresh, fresh, [s.name for s in scenarios], suffix) if timed else []
+        note = ("solve time: not compared (the baseline was timed in another run; with --set, the changed "
+                "settings are timed against the unchanged ones in one run)")
+        what = f"a run now{' with --set ' + describe([parse_assignment(a) for a in args.overrides]) if args.overrides else ''}"
+        print(format_comparison(cmp, baseline=str(baseline), fresh=what, top=args.top, timings=timings,
+                                timing_note=note, time_tol=args.time_tol))
+    slower = any(t.median > 1 + args.time_tol for t in timings)
+    return 1 if cmp.regression or slower else 0
