@@ -8,10 +8,13 @@ true (virtual, zero ground-truth force) are reported separately.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
+from typing import Any
 
 import numpy as np
 
 from .conventions import VOIGT
+from .dataset import Dataset
 
 #: Strong-network classes: name -> threshold on |f_GT| / <|f_GT|> (strictly greater).
 FORCE_CLASSES = {"all": None, "above_mean": 1.0, "above_2mean": 2.0}
@@ -195,3 +198,180 @@ def spurious_forces(inferred_n: np.ndarray, virtual: np.ndarray,
         return {"n_virtual": 0, "mean_norm": np.nan, "max_norm": np.nan}
     return {"n_virtual": int(len(mag)), "mean_norm": float(mag.mean() / mean_force_n),
             "max_norm": float(mag.max() / mean_force_n)}
+
+
+# ---- the registered metrics: one name each, computed once per point ----------------------
+
+#: tag of each strength class in metric names (theta_e{cls}_deg -> theta_e_strong_deg)
+CLASS_TAGS = {"all": "", "above_mean": "_strong", "above_2mean": "_strong2"}
+
+
+@dataclass(frozen=True)
+class Evaluation:
+    """Everything a metric may look at for one inference.
+
+    ``exact``: the unperturbed ground truth (its stresses are K_st f_GT / V);
+    ``measured``: what the method was given (perturbed), with f_GT on its contacts (zero
+    on virtual ones); ``forces_n`` (N_c, 3): the inferred forces on measured's contacts, N;
+    ``stress_pa`` (N_p, 6): the inferred stresses K_st f / V on the measured geometry, Pa
+    (converted back from the chain's length unit). Derived quantities are computed once.
+    """
+
+    exact: Dataset
+    measured: Dataset
+    forces_n: np.ndarray
+    stress_pa: np.ndarray
+
+    @cached_property
+    def true_contacts(self) -> np.ndarray:
+        """(N_c,) the contacts that exist in the ground truth (virtual ones excluded)."""
+        return ~self.measured.virtual_mask
+
+    @cached_property
+    def mean_true_n(self) -> float:
+        """<|f_GT|> over the true contacts that took part (N)."""
+        g = self.measured.force_n[self.true_contacts]
+        return float(np.linalg.norm(g, axis=1).mean()) if len(g) else np.nan
+
+    @cached_property
+    def force_errors(self) -> dict[str, ForceErrors]:
+        """ForceErrors per strength class (FORCE_CLASSES)."""
+        return force_errors_by_class(self.forces_n, self.measured.force_n, self.measured.contact_normal,
+                                     self.true_contacts)
+
+    @cached_property
+    def stress_errors(self) -> dict[str, float]:
+        """sigma_e per Voigt component over all particles, against the exact stresses."""
+        return stress_errors(self.stress_pa, self.exact.stress_pa)
+
+    @cached_property
+    def withheld(self) -> np.ndarray:
+        """(N_p,) particles whose stress was withheld from the method."""
+        return np.isnan(self.measured.stress_pa).any(axis=1)
+
+    @cached_property
+    def withheld_stress_errors(self) -> dict[str, float]:
+        return stress_errors(self.stress_pa, self.exact.stress_pa, self.withheld)
+
+    @cached_property
+    def spurious(self) -> dict[str, float]:
+        return spurious_forces(self.forces_n, self.measured.virtual_mask, self.mean_true_n)
+
+    def contact_arrays(self) -> dict[str, np.ndarray]:
+        """Per-contact normalised errors over the true contacts (Figs. 6-8)."""
+        t = self.true_contacts
+        f, g = self.forces_n[t], self.measured.force_n[t]
+        se = magnitude_errors(f, g) / self.mean_true_n
+        return {"f_gt_norm": np.linalg.norm(g, axis=1) / self.mean_true_n, "f_se_norm": se,
+                "fn_se_norm": normal_errors(f, g, self.measured.contact_normal[t]) / self.mean_true_n,
+                "f_e_norm": np.abs(se), "theta_deg": directed_angle_errors_deg(f, g, self.mean_true_n)}
+
+
+def metric_names() -> list[str]:
+    """Every metric name a point reports (class variants expanded), in registry order."""
+    from .registry import METRICS
+
+    out = []
+    for e in METRICS.entries():
+        tmpl = e.capabilities.get("by_class")
+        out += [tmpl.format(cls=tag) for tag in CLASS_TAGS.values()] if tmpl else [e.name]
+    return out
+
+
+def metric_info(name: str) -> dict[str, Any]:
+    """unit, label, description and direction of a metric name (class variants included)."""
+    from .registry import METRICS
+
+    for e in METRICS.entries():
+        tmpl = e.capabilities.get("by_class")
+        for cls, tag in (CLASS_TAGS.items() if tmpl else [("all", "")]):
+            if (tmpl.format(cls=tag) if tmpl else e.name) == name:
+                where = {"all": "", "above_mean": " (contacts with |f_GT| > <|f_GT|>)",
+                         "above_2mean": " (strong network, |f_GT| > 2 <|f_GT|>)"}[cls]
+                label = e.capabilities["label"] + {"all": "", "above_mean": r" ($f > \langle f\rangle$)",
+                                                   "above_2mean": r" ($f > 2\langle f\rangle$)"}[cls]
+                return {"name": name, "base": e.name, "unit": e.capabilities["unit"], "label": label,
+                        "description": e.description + where, "class": cls,
+                        "lower_is_better": e.capabilities["lower_is_better"], "origin": e.origin}
+    raise KeyError(name)
+
+
+def measure(ev: Evaluation) -> dict[str, float]:
+    """Every registered metric of one evaluation, by name. A metric that raises is an
+    error naming it (and its origin)."""
+    from .registry import METRICS
+
+    out: dict[str, float] = {}
+    for e in METRICS.entries():
+        tmpl = e.capabilities.get("by_class")
+        for cls, tag in (CLASS_TAGS.items() if tmpl else [(None, "")]):
+            name = tmpl.format(cls=tag) if tmpl else e.name
+            try:
+                value = e.obj(ev, select=cls) if tmpl else e.obj(ev)
+                out[name] = float(value)
+            except Exception as err:  # noqa: BLE001 -- a plugin's failure names the plugin
+                raise MetricError(f"metric {name!r} ({e.origin}) failed: {type(err).__name__}: {err}") from err
+    return out
+
+
+class MetricError(RuntimeError):
+    """A registered metric raised while measuring a point."""
+
+
+def _register_builtin_metrics() -> None:
+    from .registry import METRICS
+
+    reg = METRICS.register
+    reg("f_e", lambda ev, select="all": ev.force_errors[select].f_e, unit="1", label=r"$f_e$", by_class="f_e{cls}",
+        description="mean over contacts of | |f_a| - |f_GT,a| |, divided by <|f_GT|> (difference of magnitudes)")
+    reg("theta_e_deg", lambda ev, select="all": ev.force_errors[select].theta_e, unit="deg",
+        label=r"$\theta_e$ (deg)", by_class="theta_e{cls}_deg",
+        description="mean angle between f_a and f_GT,a over the contacts where both have a direction "
+                    "(|f_GT| > 1e-6 <|f_GT|>, |f| > 1e-4 <|f_GT|>)")
+    reg("zeroed_fraction", lambda ev, select="all": ev.force_errors[select].zeroed_fraction, unit="1",
+        label="zeroed fraction", by_class="zeroed_fraction{cls}",
+        description="fraction of contacts with a true force whose inferred force is below 1e-4 <|f_GT|> "
+                    "(at the cone apex: left out of theta_e, kept in f_e)")
+    reg("f_n_e", lambda ev: ev.force_errors["all"].f_n_e, unit="1", label=r"$f_{n,e}$",
+        description="mean over contacts of |f_n,a - f_n,GT,a|, divided by <|f_GT|>")
+    reg("f_se", lambda ev: ev.force_errors["all"].f_se, unit="1", label=r"$f_{se}$", lower_is_better=None,
+        description="signed mean of |f_a| - |f_GT,a|, divided by <|f_GT|>")
+    reg("f_n_se", lambda ev: ev.force_errors["all"].f_n_se, unit="1", label=r"$f_{n,se}$", lower_is_better=None,
+        description="signed mean of f_n,a - f_n,GT,a, divided by <|f_GT|>")
+    reg("n_contacts", lambda ev: ev.force_errors["all"].n_contacts, unit="count", label="true contacts",
+        lower_is_better=None, description="true contacts that took part in the inference")
+    reg("n_virtual", lambda ev: ev.spurious["n_virtual"], unit="count", label="virtual contacts",
+        lower_is_better=None, description="number of virtual (over-detected) contacts added")
+    reg("virtual_force", lambda ev: ev.spurious["mean_norm"], unit="1", label=r"$|f_{virtual}|/\langle f\rangle$",
+        description="mean |f| inferred on the virtual contacts, divided by <|f_GT|> (true value 0)")
+    reg("virtual_force_max", lambda ev: ev.spurious["max_norm"], unit="1", label=r"max $|f_{virtual}|/\langle f\rangle$",
+        description="largest |f| inferred on a virtual contact, divided by <|f_GT|>")
+    for c in VOIGT:
+        reg(f"sigma_e_{c}", lambda ev, c=c: ev.stress_errors[c], unit="1", label=rf"$\sigma^e_{{{c}}}$",
+            description=f"stress error of component {c}: sum_p |sigma_GT - sigma| / sum_p |sigma_GT| over all "
+                        "particles, inferred stress K_st f / V")
+        reg(f"sigma_e_w_{c}", lambda ev, c=c: ev.withheld_stress_errors[c], unit="1",
+            label=rf"$\sigma^e_{{{c}}}$ (withheld)",
+            description=f"stress error of component {c} over the particles whose stresses were withheld")
+    reg("n_withheld", lambda ev: ev.withheld.sum(), unit="count", label="withheld stresses", lower_is_better=None,
+        description="particles whose stress was withheld")
+    reg("A", _noise_amplitude_measured, unit="1", label=r"$A$", lower_is_better=None,
+        description="E x 1e-4 / |<tr sigma_p>| over the particles with a (perturbed, i.e. measured) stress")
+    reg("A_true", _noise_amplitude_true, unit="1", label=r"$A$ (exact stresses)", lower_is_better=None,
+        description="E x 1e-4 / |<tr sigma_p>| from the exact ground-truth stresses (Fig. 17 is fitted on it)")
+
+
+def _noise_amplitude_measured(ev: Evaluation) -> float:
+    from .perturbations import NOISE_DIAGONAL
+
+    trace = np.nanmean(ev.measured.stress_pa[:, :3].sum(axis=1))  # E and sigma change alike with the unit
+    return NOISE_DIAGONAL * ev.measured.youngs_modulus_pa / abs(trace)
+
+
+def _noise_amplitude_true(ev: Evaluation) -> float:
+    from .perturbations import NOISE_DIAGONAL
+
+    return NOISE_DIAGONAL * ev.exact.youngs_modulus_pa / abs(ev.exact.stress_pa[:, :3].sum(axis=1).mean())
+
+
+_register_builtin_metrics()

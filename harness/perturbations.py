@@ -1,14 +1,16 @@
 """Error scenarios as seeded, composable transformations Dataset -> Dataset (spec section 8).
 
-Every function takes a Dataset (and an ``rng``, a numpy Generator, when it draws) and
-returns a new Dataset; the input is never changed. ``apply_chain`` composes named steps
-in the order given, each with its own generator derived from (seed, replicate, step), so
-adding a step never changes the draws of the others.
+Every step takes a Dataset and an ``rng`` (a numpy Generator, used when the step draws)
+and returns a new Dataset; the input is never changed. Steps register themselves in
+``harness.registry.PERTURBATIONS`` under the name a scenario uses, exactly as an outside
+step does. ``apply_chain`` composes named steps in the order given, each with its own
+generator derived from (seed, replicate, step), so adding a step never changes the draws
+of the others.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -17,6 +19,7 @@ from scipy.spatial import cKDTree
 from .conventions import WALL
 from .dataset import Dataset
 from .errors import UserError
+from .registry import PERTURBATIONS
 
 #: stress-noise standard deviations per unit E (spec section 8): diagonal, off-diagonal
 NOISE_DIAGONAL = 1e-4
@@ -31,6 +34,7 @@ def stress_noise_sd(ds: Dataset, scale: float = 1.0) -> np.ndarray:
     return np.array([NOISE_DIAGONAL] * 3 + [NOISE_OFF_DIAGONAL] * 3) * e
 
 
+@PERTURBATIONS.register("stress_noise", draws=True, bounds={"scale": (0.0, float("inf"))})
 def add_stress_noise(ds: Dataset, scale: float, rng: np.random.Generator) -> Dataset:
     """Independent Gaussian noise on every stress component: sd E*1e-4 (diagonal), E*5e-5 (shear), x scale.
 
@@ -41,25 +45,28 @@ def add_stress_noise(ds: Dataset, scale: float, rng: np.random.Generator) -> Dat
     return ds.replace(stress_pa=ds.stress_pa + noise)
 
 
-def drop_stresses(ds: Dataset, fraction: float, rng: np.random.Generator) -> Dataset:
+@PERTURBATIONS.register("missing_stresses", draws=True, bounds={"n_p": (0.0, 1.0)})
+def drop_stresses(ds: Dataset, n_p: float, rng: np.random.Generator) -> Dataset:
     """A random fraction n_p of particles loses its 6 stress rows (stress set to NaN)."""
-    _check_fraction(fraction, "missing-stress fraction n_p")
-    n = int(round(fraction * ds.n_particles))
+    _check_fraction(n_p, "missing-stress fraction n_p")
+    n = int(round(n_p * ds.n_particles))
     lost = rng.choice(ds.n_particles, size=n, replace=False)
     stress = ds.stress_pa.copy()
     stress[lost] = np.nan
     return ds.replace(stress_pa=stress)
 
 
-def drop_contacts(ds: Dataset, fraction: float, rng: np.random.Generator) -> Dataset:
+@PERTURBATIONS.register("missing_contacts", draws=True, bounds={"n_c": (0.0, 1.0)})
+def drop_contacts(ds: Dataset, n_c: float, rng: np.random.Generator) -> Dataset:
     """A random fraction n_c of contacts is deleted (its force columns go)."""
-    _check_fraction(fraction, "missing-contact fraction n_c")
-    n = int(round(fraction * ds.n_contacts))
+    _check_fraction(n_c, "missing-contact fraction n_c")
+    n = int(round(n_c * ds.n_contacts))
     keep = np.ones(ds.n_contacts, bool)
     keep[rng.choice(ds.n_contacts, size=n, replace=False)] = False
     return ds.select_contacts(keep)
 
 
+@PERTURBATIONS.register("virtual_contacts", draws=False, bounds={"n_r": (0.0, float("inf"))})
 def add_virtual_contacts(ds: Dataset, n_r: float, rng: np.random.Generator | None = None) -> Dataset:
     """Over-detection: a contact for every non-touching pair with (d - R_p - R_q)/(R_p + R_q) < n_r/100.
 
@@ -99,11 +106,13 @@ def add_virtual_contacts(ds: Dataset, n_r: float, rng: np.random.Generator | Non
     )
 
 
-def scale_stresses(ds: Dataset, factor: float, rng: np.random.Generator | None = None) -> Dataset:
+@PERTURBATIONS.register("stiffness_factor", draws=False, bounds={"u_f": (0.0, float("inf"))})
+def scale_stresses(ds: Dataset, u_f: float, rng: np.random.Generator | None = None) -> Dataset:
     """Stiffness error: every stress multiplied by u_f."""
-    return ds.replace(stress_pa=ds.stress_pa * factor)
+    return ds.replace(stress_pa=ds.stress_pa * u_f)
 
 
+@PERTURBATIONS.register("friction", draws=False, bounds={"mu": (0.0, float("inf"))})
 def set_friction(ds: Dataset, mu: float, rng: np.random.Generator | None = None) -> Dataset:
     """Friction error: the mu of particle-particle contacts in the constraints (walls keep theirs)."""
     if mu < 0:
@@ -111,12 +120,14 @@ def set_friction(ds: Dataset, mu: float, rng: np.random.Generator | None = None)
     return ds.replace(contact_friction=np.where(ds.contact_q >= 0, mu, ds.contact_friction))
 
 
+@PERTURBATIONS.register("friction_scatter", draws=True, bounds={"relative_sd": (0.0, float("inf"))})
 def scatter_friction(ds: Dataset, relative_sd: float, rng: np.random.Generator) -> Dataset:
     """Per-contact friction scatter: mu_a = mu (1 + sd N(0,1)), clipped at 0 (pair contacts)."""
     mu = ds.contact_friction * (1 + relative_sd * rng.standard_normal(ds.n_contacts))
     return ds.replace(contact_friction=np.where(ds.contact_q >= 0, np.clip(mu, 0, None), ds.contact_friction))
 
 
+@PERTURBATIONS.register("unit_change", draws=False, bounds={"metres_per_unit": (0.0, float("inf"))})
 def change_length_unit(ds: Dataset, metres_per_unit: float = 1e-6, rng: np.random.Generator | None = None) -> Dataset:
     """Express every length in a new unit (default micrometres) in all balance laws.
 
@@ -133,6 +144,7 @@ def change_length_unit(ds: Dataset, metres_per_unit: float = 1e-6, rng: np.rando
                       wall_point_m=ds.wall_point_m * s, meta=meta)
 
 
+@PERTURBATIONS.register("origin_shift", draws=False)
 def shift_origin(ds: Dataset, shift_m: Sequence[float] = (-1000.0, -1000.0, -1000.0),
                  rng: np.random.Generator | None = None) -> Dataset:
     """Translate every position by shift_m (default (-1, -1, -1) km, in the dataset's length unit)."""
@@ -141,12 +153,14 @@ def shift_origin(ds: Dataset, shift_m: Sequence[float] = (-1000.0, -1000.0, -100
                       wall_point_m=ds.wall_point_m + v)
 
 
+@PERTURBATIONS.register("contact_point_noise", draws=True, bounds={"sigma_px": (0.0, float("inf")), "pixel_m": (0.0, float("inf"))})
 def jitter_contact_points(ds: Dataset, sigma_px: float, pixel_m: float, rng: np.random.Generator) -> Dataset:
     """Sub-pixel Gaussian noise on contact points: sd sigma_px x pixel_m in each direction."""
     noise = rng.standard_normal(ds.contact_point_m.shape) * sigma_px * pixel_m
     return ds.replace(contact_point_m=ds.contact_point_m + noise)
 
 
+@PERTURBATIONS.register("centre_noise", draws=True, bounds={"sigma_px": (0.0, float("inf")), "pixel_m": (0.0, float("inf"))})
 def jitter_centres(ds: Dataset, sigma_px: float, pixel_m: float, rng: np.random.Generator) -> Dataset:
     """Sub-pixel Gaussian noise on particle centres; pair normals follow the noisy centres."""
     centre = ds.centre_m + rng.standard_normal(ds.centre_m.shape) * sigma_px * pixel_m
@@ -157,35 +171,35 @@ def jitter_centres(ds: Dataset, sigma_px: float, pixel_m: float, rng: np.random.
     return ds.replace(centre_m=centre, contact_normal=normal)
 
 
-PerturbationFn = Callable[..., Dataset]
-
-#: name -> (function, does it draw random numbers)
-REGISTRY: dict[str, tuple[PerturbationFn, bool]] = {
-    "stress_noise": (lambda ds, scale, rng: add_stress_noise(ds, scale, rng), True),
-    "missing_stresses": (lambda ds, n_p, rng: drop_stresses(ds, n_p, rng), True),
-    "missing_contacts": (lambda ds, n_c, rng: drop_contacts(ds, n_c, rng), True),
-    "virtual_contacts": (lambda ds, n_r, rng: add_virtual_contacts(ds, n_r), False),
-    "stiffness_factor": (lambda ds, u_f, rng: scale_stresses(ds, u_f), False),
-    "friction": (lambda ds, mu, rng: set_friction(ds, mu), False),
-    "friction_scatter": (lambda ds, relative_sd, rng: scatter_friction(ds, relative_sd, rng), True),
-    "unit_change": (lambda ds, metres_per_unit=1e-6, rng=None: change_length_unit(ds, metres_per_unit), False),
-    "origin_shift": (lambda ds, shift_m=(-1000.0, -1000.0, -1000.0), rng=None: shift_origin(ds, shift_m), False),
-    "contact_point_noise": (lambda ds, sigma_px, pixel_m, rng: jitter_contact_points(ds, sigma_px, pixel_m, rng), True),
-    "centre_noise": (lambda ds, sigma_px, pixel_m, rng: jitter_centres(ds, sigma_px, pixel_m, rng), True),
-}
-
-
 def apply_chain(ds: Dataset, steps: Sequence[tuple[str, dict[str, Any]]], seed: int, replicate: int = 0) -> Dataset:
     """Apply named perturbations in order; step k draws from default_rng([seed, replicate, k])."""
     for k, (name, params) in enumerate(steps):
-        if name not in REGISTRY:
-            raise UserError(f"unknown perturbation {name!r}; known: {', '.join(sorted(REGISTRY))}")
-        fn, _ = REGISTRY[name]
-        try:
-            ds = fn(ds, **params, rng=np.random.default_rng([seed, replicate, k]))
-        except TypeError as err:
-            raise UserError(f"perturbation {name!r}: bad parameters {params} ({err})") from None
+        entry = PERTURBATIONS.get(name)
+        check_step(name, params)
+        ds = entry.obj(ds, **params, rng=np.random.default_rng([seed, replicate, k]))
+        if not isinstance(ds, Dataset):
+            raise UserError(f"perturbation {name!r} ({entry.origin}) returned {type(ds).__name__}, not a Dataset")
     return ds
+
+
+def check_step(name: str, params: dict[str, Any]) -> None:
+    """Check a step's parameters against its registered signature and bounds (before any
+    point runs); the message names the step and the allowed parameters."""
+    caps = PERTURBATIONS.get(name).capabilities
+    unknown = [p for p in params if p not in caps["params"]] if not caps["accepts_any"] else []
+    missing = [p for p in caps["required"] if p not in params]
+    if unknown or missing:
+        what = "; ".join(x for x in (unknown and f"unknown parameter(s) {', '.join(unknown)}",
+                                     missing and f"missing {', '.join(missing)}") if x)
+        raise UserError(f"perturbation {name!r}: {what}; its parameters: {', '.join(caps['params']) or 'none'}")
+    for p, (lo, hi) in caps["bounds"].items():
+        if p in params and isinstance(params[p], (int, float)) and not lo <= params[p] <= hi:
+            raise UserError(f"perturbation {name!r}: {p} = {params[p]} is outside [{lo:g}, {hi:g}]")
+
+
+def chain_draws(steps: Sequence[tuple[str, dict[str, Any]]]) -> bool:
+    """Whether any step draws random numbers (else seed and replicate do not matter)."""
+    return any(PERTURBATIONS.get(name).capabilities["draws"] for name, _ in steps)
 
 
 def _check_fraction(value: float, what: str) -> None:

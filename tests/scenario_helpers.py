@@ -8,7 +8,8 @@ import time
 import numpy as np
 
 from harness.perturbations import apply_chain
-from harness.scenarios.evaluate import PointResult, load_dataset
+from harness.readers import load_dataset
+from harness.scenarios.point_result import PointResult
 
 
 def fake(point) -> PointResult:

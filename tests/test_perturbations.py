@@ -83,7 +83,7 @@ def test_unit_and_origin_keep_the_balance_laws(ds, unit, shift):
 def test_bad_parameters_are_clear(ds):
     with pytest.raises(UserError, match="unknown perturbation 'noise'"):
         apply_chain(ds, [("noise", {})], seed=0)
-    with pytest.raises(UserError, match=r"missing-stress fraction n_p must be in \[0, 1\]"):
+    with pytest.raises(UserError, match=r"'missing_stresses': n_p = 1.5 is outside \[0, 1\]"):
         apply_chain(ds, [("missing_stresses", {"n_p": 1.5})], seed=0)
-    with pytest.raises(UserError, match="perturbation 'stress_noise': bad parameters"):
+    with pytest.raises(UserError, match="'stress_noise': unknown parameter.s. sigma; missing scale; its parameters: scale"):
         apply_chain(ds, [("stress_noise", {"sigma": 1})], seed=0)

@@ -163,7 +163,7 @@ def test_cache_key_tracks_every_dependency_and_nothing_else(tmp_path, small_dir,
     p = expand(s)[1]
     assert point_key(key_material(p, {"solver": "clarabel"})) != point_key(
         key_material(p, {"solver": "osqp"}))
-    monkeypatch.setattr(cache_mod, "source_hash", lambda evaluator="inference": "changed")
+    monkeypatch.setattr(cache_mod, "_evaluator_hash", lambda evaluator: "changed")
     assert _key(base) != k0
 
 
@@ -256,17 +256,18 @@ def test_compare_flags_drift_beyond_spread(tmp_path, small_dir):
     s = load_scenario(basic(tmp_path, small_dir))
     run_scenarios([s], tmp_path / "base", PointCache(tmp_path / "cache"), executor="serial")
     run_scenarios([s], tmp_path / "fresh", PointCache(tmp_path / "cache"), executor="serial")
-    assert compare_results(tmp_path / "base", tmp_path / "fresh", ["basic"]) == ([], [])
+    unchanged = compare_results(tmp_path / "base", tmp_path / "fresh", ["basic"])
+    assert unchanged.moves == [] and unchanged.missing == []
     agg_path = tmp_path / "fresh" / "basic" / "aggregate.csv"
     agg = pd.read_csv(agg_path)
     agg.loc[1, "f_e_mean"] += 5 * agg.loc[1, "f_e_sd"] + 1e-6
     agg.drop(index=2).to_csv(agg_path, index=False)
-    drifts, missing = compare_results(tmp_path / "base", tmp_path / "fresh", ["basic"])
-    assert [d.metric for d in drifts] == ["f_e"] and "x=1.0" in drifts[0].cell
-    assert len(missing) == 1 and "x=2.0" in missing[0]
+    cmp = compare_results(tmp_path / "base", tmp_path / "fresh", ["basic"])
+    assert [(m.metric, m.verdict) for m in cmp.moves] == [("f_e", "worse")] and "x=1.0" in cmp.moves[0].cell
+    assert len(cmp.missing) == 1 and "x=2.0" in cmp.missing[0]
     out = subprocess.run([sys.executable, "-m", "harness.cli", "compare", "--baseline", str(tmp_path / "base"),
                           "--fresh", str(tmp_path / "fresh")], cwd=REPO, capture_output=True, text=True)
-    assert out.returncode == 1 and "DRIFT basic" in out.stdout
+    assert out.returncode == 1 and "worse   basic [x=1.0" in out.stdout
 
 
 def test_report_lists_scenarios_in_order(tmp_path, small_dir):

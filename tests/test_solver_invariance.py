@@ -14,7 +14,6 @@ f_e (0.233065) and objectives 3e-9 apart (measured; the strong-network variants 
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from pathlib import Path
 
@@ -42,16 +41,8 @@ SETUPS = {
 
 
 def reported_metrics(result) -> dict[str, float]:
-    """Every metric infer() reports: force errors of each class, stress errors."""
-    out: dict[str, float] = {}
-    for cls, fe in result.force_errors.items():
-        for key, value in dataclasses.asdict(fe).items():
-            out[f"{cls}.{key}"] = value
-    for key, value in result.stress_errors.items():
-        out[f"sigma_e.{key}"] = value
-    for key, value in result.extra["spurious"].items():
-        out[f"spurious.{key}"] = value
-    return out
+    """Every metric infer() reports: each registered metric (harness.metrics), by name."""
+    return dict(result.metrics)
 
 
 @pytest.fixture(scope="module")
@@ -75,7 +66,7 @@ def test_the_setups_reach_the_same_optimum(results):
 def test_every_reported_metric_is_solver_invariant(results):
     metrics = {name: reported_metrics(r) for name, r in results.items()}
     ref_name, ref = next(iter(metrics.items()))
-    assert ref["all.zeroed_fraction"] > 0.01  # the case the rule is for: zeroed contacts
+    assert ref["zeroed_fraction"] > 0.01  # the case the rule is for: zeroed contacts
     for name, got in metrics.items():
         assert got.keys() == ref.keys()
         for key, value in got.items():

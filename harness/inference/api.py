@@ -3,15 +3,14 @@
 from __future__ import annotations
 
 import logging
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass
 from typing import Any
 
 import numpy as np
 
 from ..dataset import Dataset
 from ..errors import UserError
-from ..metrics import (ForceErrors, force_errors, force_errors_by_class, spurious_forces,
-                       stress_errors)
+from ..metrics import Evaluation, ForceErrors, force_errors, measure
 from ..operators import stresses_from_forces
 from .problem import Cone, Objective, build_problem
 from .solution import InferenceError, Solution
@@ -47,23 +46,35 @@ class InferenceSettings:
 class InferenceResult:
     """Inferred forces with the solve report and, when a ground truth is known, errors.
 
-    ``force_errors``: ForceErrors per class ("all", "above_mean", "above_2mean");
-    ``stress_errors`` / ``withheld_stress_errors``: sigma_e per Voigt component over all
-    particles / over those without a stress; None when there is no ground truth."""
+    ``evaluation``: the metrics' view of this result (harness.metrics.Evaluation), None
+    when there is no ground truth; ``metrics``: every registered metric by name."""
 
     settings: InferenceSettings
     solution: Solution
     n_equations: int
     n_unknowns: int
     stress_pa: np.ndarray
-    force_errors: dict[str, ForceErrors] | None = None
-    stress_errors: dict[str, float] | None = None
-    withheld_stress_errors: dict[str, float] | None = None
-    extra: dict[str, Any] = field(default_factory=dict)
+    evaluation: Evaluation | None = None
+    metrics: dict[str, float] | None = None
 
     @property
     def forces_n(self) -> np.ndarray:
         return self.solution.forces_n
+
+    @property
+    def force_errors(self) -> dict[str, ForceErrors] | None:
+        """ForceErrors per class ("all", "above_mean", "above_2mean")."""
+        return None if self.evaluation is None else self.evaluation.force_errors
+
+    @property
+    def stress_errors(self) -> dict[str, float] | None:
+        """sigma_e per Voigt component over all particles."""
+        return None if self.evaluation is None else self.evaluation.stress_errors
+
+    @property
+    def withheld_stress_errors(self) -> dict[str, float] | None:
+        """sigma_e per Voigt component over the particles without a stress."""
+        return None if self.evaluation is None else self.evaluation.withheld_stress_errors
 
     def summary(self) -> dict[str, Any]:
         """JSON-able summary (f_e, theta_e, sigma_e, status, timings, sizes)."""
@@ -78,13 +89,9 @@ class InferenceResult:
             "n_equations": self.n_equations, "n_unknowns": self.n_unknowns,
             "settings": self.settings.to_dict(),
         }
-        if self.force_errors is not None:
-            out["f_e"] = self.force_errors["all"].f_e
-            out["theta_e"] = self.force_errors["all"].theta_e
-            out["force_errors"] = {k: asdict(v) for k, v in self.force_errors.items()}
-            out["sigma_e"] = self.stress_errors
-            out["sigma_e_withheld"] = self.withheld_stress_errors
-            out.update(self.extra)
+        if self.metrics is not None:
+            out["metrics"] = self.metrics  # every registered metric, under its one name
+            out.update({k: self.metrics[k] for k in ("f_e", "theta_e_deg", "zeroed_fraction")})
         return out
 
 
@@ -107,10 +114,10 @@ def infer(
 ) -> InferenceResult:
     """Infer the contact forces of ``ds``.
 
-    Errors are computed against ``truth`` (default: ``ds`` itself when it carries
-    forces; it must have the same contacts), averaged over ``true_contacts`` (mask,
-    default: the non-virtual contacts); forces on virtual contacts go to
-    ``extra["spurious"]``. Ground-truth stresses are K_st f_GT / V (spec section 6).
+    Errors (every registered metric) are computed against ``truth`` (default: ``ds``
+    itself when it carries forces; it must have the same contacts), averaged over
+    ``true_contacts`` (mask, default: the non-virtual contacts); the others count as
+    virtual. Ground-truth stresses are K_st f_GT / V of ``truth`` (spec section 6).
     Raises InferenceError unless the solve is optimal (``require_optimal=False``
     returns the result with its status instead).
     """
@@ -131,23 +138,16 @@ def infer(
         solution.require_optimal()
     stress = stresses_from_forces(ds, np.nan_to_num(solution.forces_n))
     truth = truth if truth is not None else (ds if ds.force_n is not None else None)
-    fe = se = we = None
-    extra: dict[str, Any] = {}
+    ev = metrics = None
     if truth is not None:
         if truth.force_n is None or truth.n_contacts != ds.n_contacts:
             raise UserError("the ground truth must carry forces for the same contacts")
-        if true_contacts is None:
-            true_contacts = ~ds.virtual_mask
-        fe = force_errors_by_class(solution.forces_n, truth.force_n, ds.contact_normal,
-                                   true_contacts)
-        mean_true = float(np.linalg.norm(truth.force_n[true_contacts], axis=1).mean())
-        extra["spurious"] = spurious_forces(solution.forces_n, ds.virtual_mask, mean_true)
-        true_stress = stresses_from_forces(truth, truth.force_n)
-        se = stress_errors(stress, true_stress)
-        withheld = np.isnan(ds.stress_pa).any(axis=1)
-        we = stress_errors(stress, true_stress, withheld)
-    return InferenceResult(settings, solution, problem.n_equations, problem.n_unknowns, stress,
-                           fe, se, we, extra)
+        virtual = ds.virtual_mask if true_contacts is None else ~np.asarray(true_contacts, bool)
+        measured = ds.replace(force_n=truth.force_n, contact_virtual=virtual)
+        exact = truth.replace(stress_pa=stresses_from_forces(truth, truth.force_n))
+        ev = Evaluation(exact, measured, solution.forces_n, stress)
+        metrics = measure(ev)
+    return InferenceResult(settings, solution, problem.n_equations, problem.n_unknowns, stress, ev, metrics)
 
 
 __all__ = ["InferenceSettings", "InferenceResult", "InferenceError", "infer", "force_errors"]

@@ -1,8 +1,13 @@
 """On-disk point cache: one JSON file per point, named by a hash of everything the point depends on.
 
 The key covers the dataset's content, the perturbation chain (and its seed/replicate when
-the chain draws random numbers), the canonical inference settings, the solver's name and
-version, the evaluator, and a hash of the harness source files that compute a point.
+the chain draws random numbers), the canonical inference settings, and the code the point
+runs, read from what is registered: each step's code, the method's, the solver's, the
+reader's and the evaluator's (``harness.registry.code_hash``: a function's source and the
+functions it calls), with outside plugins' versions. Adding a perturbation or editing an
+unrelated one changes no other point's key. The metrics are not in the key: an entry keeps
+the inferred forces and the hash of the metric code it was measured with, and a change of
+a metric re-measures the stored forces without a solve (``harness.scenarios.runner``).
 Nothing else (plot options, labels, titles) enters it. Entries are written to a temporary
 file and moved into place with ``os.replace``, so a killed run never leaves a torn entry.
 """
@@ -12,8 +17,6 @@ from __future__ import annotations
 import base64
 import datetime
 import hashlib
-import importlib
-import importlib.metadata
 import json
 import logging
 import os
@@ -26,17 +29,14 @@ from typing import Any
 
 import numpy as np
 
-from ..perturbations import REGISTRY
+from ..perturbations import chain_draws
+from ..registry import METHODS, METRICS, PERTURBATIONS, SOLVERS, code_hash
 
 log = logging.getLogger(__name__)
 
-CACHE_FORMAT = 1
+CACHE_FORMAT = 2
 REPO = Path(__file__).resolve().parents[2]
 DEFAULT_CACHE = REPO / ".cache" / "points"
-#: harness source that computes a point with the default evaluator (files or folders)
-SOURCE_FILES = ("conventions.py", "dataset.py", "operators.py", "perturbations.py", "metrics.py",
-                "inference/__init__.py", "inference/api.py", "inference/problem.py", "inference/solution.py",
-                "inference/solvers", "scenarios/evaluate.py", "scenarios/inference_eval.py")
 _STALE_TMP_S = 3600.0
 
 
@@ -61,51 +61,56 @@ def dataset_hash(folder: str | Path) -> str:
     return _dataset_hash(str(folder), stamp)
 
 
-def _hash_paths(paths: list[Path], root: Path) -> str:
-    h = hashlib.sha256()
-    for p in sorted(paths):
-        h.update(str(p.relative_to(root)).encode())
-        h.update(p.read_bytes())
-    return h.hexdigest()
+def code_material(point, canonical_inference: dict[str, Any]) -> dict[str, str]:
+    """Hashes of the code a point runs: evaluator, each step, and for the default evaluator
+    the method, its solver and the dataset reader."""
+    from ..readers import reader_for
+
+    code = {"evaluator": _evaluator_hash(point.evaluator)}
+    for k, (name, _) in enumerate(point.chain):
+        code[f"step{k}:{name}"] = PERTURBATIONS.get(name).code_hash
+    if point.evaluator == "inference":
+        code["method"] = METHODS.get(canonical_inference["method_name"]).code_hash
+        if canonical_inference.get("solver"):
+            code["solver"] = SOLVERS.get(canonical_inference["solver"]).code_hash
+        code["reader"] = reader_for(point.dataset).code_hash
+    return code
 
 
 @lru_cache(maxsize=32)
-def source_hash(evaluator: str = "inference") -> str:
-    """Hash of the harness files that compute a point (plus a custom evaluator's module file)."""
-    root = REPO / "harness"
-    paths: list[Path] = []
-    for rel in SOURCE_FILES:
-        p = root / rel
-        if p.is_dir():
-            paths += [f for f in p.rglob("*.py") if f.name != "cli.py"]  # a CLI never changes a number
-        elif p.is_file():
-            paths.append(p)
-    if evaluator != "inference":
-        module = importlib.import_module(evaluator.split(":")[0])
-        if getattr(module, "__file__", None):
-            paths.append(Path(module.__file__).resolve())
-    return _hash_paths([p.resolve() for p in paths], Path("/"))
+def _evaluator_hash(evaluator: str) -> str:
+    from .evaluate import get_evaluator
+
+    if evaluator == "inference":
+        from .inference_eval import solve_point
+        return code_hash(solve_point)
+    return code_hash(get_evaluator(evaluator))
+
+
+def metrics_code_hash() -> str:
+    """Hash of every registered metric's code and of the code that measures a point: an
+    entry measured with another hash is re-measured from its stored forces."""
+    from .inference_eval import measure_point
+
+    h = hashlib.sha256(code_hash(measure_point).encode())
+    for e in METRICS.entries():
+        h.update(f"{e.name}:{e.code_hash}".encode())
+    return h.hexdigest()
 
 
 def solver_version(name: str | None) -> str:
-    """Installed version of a solver package ('absent' if not installed)."""
+    """Version of a registered solver back-end ('absent' if not registered)."""
     if not name:
         return "none"
-    try:
-        return importlib.metadata.version(name)
-    except importlib.metadata.PackageNotFoundError:
-        return "absent"
-
-
-def chain_draws(chain) -> bool:
-    """Whether any step of the chain draws random numbers (else seed and replicate do not matter)."""
-    return any(REGISTRY.get(name, (None, True))[1] for name, _ in chain)
+    return SOLVERS.get(name).version if name in SOLVERS else "absent"
 
 
 def key_material(point, canonical_inference: dict[str, Any]) -> dict[str, Any]:
     """Everything a point's result depends on, as a JSON-able dict."""
     random = chain_draws(point.chain)
     solver = canonical_inference.get("solver")
+    code = code_material(point, canonical_inference)
+    method = canonical_inference.get("method_name")
     return {
         "cache_format": CACHE_FORMAT,
         "evaluator": point.evaluator,
@@ -114,8 +119,10 @@ def key_material(point, canonical_inference: dict[str, Any]) -> dict[str, Any]:
         "seed": point.seed if random else None,
         "replicate": point.replicate if random else None,
         "inference": canonical_inference,
+        "method": {"name": method, "version": METHODS.get(method).version} if method else None,
         "solver": {"name": solver, "version": solver_version(solver)},
-        "source_sha256": source_hash(point.evaluator),
+        "code": code,
+        "source_sha256": hashlib.sha256(json.dumps(code, sort_keys=True).encode()).hexdigest(),
     }
 
 
@@ -123,11 +130,12 @@ def point_key(material: dict[str, Any]) -> str:
     return hashlib.sha256(json.dumps(material, sort_keys=True, default=str).encode()).hexdigest()[:32]
 
 
-def encode_array(a: np.ndarray) -> dict[str, Any]:
-    """A compact JSON form: float32, zlib, base64."""
-    a32 = np.ascontiguousarray(a, dtype=np.float32)
-    return {"dtype": "float32", "shape": list(a32.shape),
-            "data": base64.b64encode(zlib.compress(a32.tobytes(), 6)).decode("ascii")}
+def encode_array(a: np.ndarray, exact: bool = False) -> dict[str, Any]:
+    """A compact JSON form: float32 (float64 when ``exact``), zlib, base64."""
+    dtype = "float64" if exact else "float32"
+    arr = np.ascontiguousarray(a, dtype=dtype)
+    return {"dtype": dtype, "shape": list(arr.shape),
+            "data": base64.b64encode(zlib.compress(arr.tobytes(), 6)).decode("ascii")}
 
 
 def decode_array(d: dict[str, Any]) -> np.ndarray:

@@ -1,9 +1,9 @@
 """Point evaluators: a Point in, a PointResult (scalar metrics, optional per-contact arrays) out.
 
-``inference`` (the default) loads the dataset, applies the perturbation chain, infers the
-forces and measures the errors against the ground truth. Any other evaluator is named
-``"module:function"`` and has the same signature; tests use that to plug in cheap ones.
-``run_point`` is the picklable wrapper every executor runs: it never raises.
+``inference`` (the default) perturbs the dataset, runs the point's method and measures the
+errors (harness.scenarios.inference_eval). Any other evaluator is named ``"module:function"``
+(or "path/to/file.py:function") with the same signature; tests use that to plug in cheap
+ones. ``run_point`` is the picklable wrapper every executor runs: it never raises.
 """
 
 from __future__ import annotations
@@ -12,34 +12,14 @@ import importlib
 import time
 import traceback
 from collections.abc import Callable
-from dataclasses import dataclass, field
-from functools import lru_cache
 from typing import Any
 
-import numpy as np
-
-from ..dataset import Dataset
 from ..errors import UserError
 from .cache import encode_array
+from .point_result import PointResult
 from .spec import Point
 
-
-@dataclass
-class PointResult:
-    """What one point produces: named scalars, a solver status, per-contact arrays (true contacts only)."""
-
-    metrics: dict[str, float]
-    status: str = "ok"
-    arrays: dict[str, np.ndarray] = field(default_factory=dict)
-
-
 Evaluator = Callable[[Point], PointResult]
-
-
-@lru_cache(maxsize=8)
-def load_dataset(path: str) -> Dataset:
-    """A dataset, loaded once per process."""
-    return Dataset.load(path)
 
 
 def get_evaluator(name: str) -> Evaluator:
@@ -47,13 +27,17 @@ def get_evaluator(name: str) -> Evaluator:
     if name == "inference":
         from .inference_eval import evaluate_inference
         return evaluate_inference
-    module, _, func = name.partition(":")
-    if not func:
+    module, _, func = name.rpartition(":")
+    if not module or not func:
         raise UserError(f"unknown evaluator {name!r}: use 'inference' or 'module:function'")
     try:
+        if module.endswith(".py"):
+            from ..registry import _import_file
+            from pathlib import Path
+            return getattr(_import_file(Path(module).resolve()), func)
         return getattr(importlib.import_module(module), func)
     except (ImportError, AttributeError) as err:
-        raise UserError(f"evaluator {name!r} cannot be imported ({err})") from None
+        raise UserError(f"evaluator {name!r} cannot be imported ({type(err).__name__}: {err})") from None
 
 
 def canonical_settings(point: Point) -> dict[str, Any]:
@@ -70,8 +54,11 @@ def run_point(point: Point) -> dict[str, Any]:
     try:
         res = get_evaluator(point.evaluator)(point)
         arrays = {k: encode_array(v) for k, v in res.arrays.items()} if point.contact_arrays else {}
-        return {"ok": True, "status": res.status, "metrics": {k: float(v) for k, v in res.metrics.items()},
-                "arrays": arrays, "elapsed_s": time.perf_counter() - t0}
+        out = {"ok": True, "status": res.status, "metrics": {k: float(v) for k, v in res.metrics.items()},
+               "arrays": arrays, "info": res.info, "elapsed_s": time.perf_counter() - t0}
+        if res.forces_n is not None:
+            out["forces"] = encode_array(res.forces_n, exact=True)
+        return out
     except Exception as err:  # noqa: BLE001 -- a failing point is a result, not a crash
         return {"ok": False, "error": f"{type(err).__name__}: {err}", "traceback": traceback.format_exc(),
                 "elapsed_s": time.perf_counter() - t0}

@@ -14,7 +14,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
 from typing import Any
 
-from .cache import PointCache, key_material, point_key
+from .cache import PointCache, decode_array, encode_array, key_material, metrics_code_hash, point_key
 from .evaluate import canonical_settings, run_point
 from .executors import execute
 from .spec import Point
@@ -57,10 +57,13 @@ def run_points(points: Sequence[Point], cache: PointCache, *, executor: str = "p
     need_arrays = {k for p, k in zip(points, keys) if p.contact_arrays}
     outcomes: dict[str, tuple[dict, bool]] = {}
     todo: dict[str, int] = {}  # key -> index of the first point with that key
+    metrics_code = metrics_code_hash()
     for i, k in enumerate(keys):
         if k in outcomes or k in todo:
             continue
         entry = cache.get(k, need_arrays=k in need_arrays)
+        if entry is not None and points[i].evaluator == "inference" and entry.get("metrics_code") != metrics_code:
+            entry = _remeasure(points[i], entry, metrics_code, cache, k, k in need_arrays)
         if entry is not None:
             outcomes[k] = (entry, True)
         else:
@@ -76,6 +79,8 @@ def run_points(points: Sequence[Point], cache: PointCache, *, executor: str = "p
         idx = todo[k]
         rec = PointRecord(tasks[j], k, materials[idx], outcome, cached=False)
         if outcome.get("ok"):
+            if tasks[j].evaluator == "inference":
+                outcome = {**outcome, "metrics_code": metrics_code}
             cache.put(k, {**outcome, "material": materials[idx]})
         else:
             failures.append(rec)
@@ -86,3 +91,20 @@ def run_points(points: Sequence[Point], cache: PointCache, *, executor: str = "p
     records = [PointRecord(p, k, m, *outcomes[k]) for p, k, m in zip(points, keys, materials)]
     return RunSummary(records, n_computed=len(todo), n_cached=n_cached, failures=failures,
                       wall_s=time.perf_counter() - t0)
+
+
+def _remeasure(point: Point, entry: dict[str, Any], metrics_code: str, cache: PointCache, key: str,
+               need_arrays: bool) -> dict[str, Any] | None:
+    """A cached point measured with other metric code: recompute its metrics from the stored
+    forces (no solve) and store the entry again; None (recompute) if it kept no forces."""
+    from .inference_eval import remeasure
+
+    if "forces" not in entry:
+        return None
+    metrics, arrays = remeasure(point, decode_array(entry["forces"]))
+    metrics["solve_time_s"] = entry.get("metrics", {}).get("solve_time_s", float("nan"))
+    entry = {**entry, "metrics": metrics, "metrics_code": metrics_code,
+             "arrays": {k: encode_array(v) for k, v in arrays.items()} if need_arrays else entry.get("arrays", {})}
+    cache.put(key, entry)
+    log.info("re-measured cached point %s (metric code changed)", point.describe())
+    return entry

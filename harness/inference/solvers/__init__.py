@@ -1,19 +1,24 @@
 """Solver back-ends: one module per solver, all with ``solve(problem, **options) -> Solution``.
 
-A registry maps names to modules, imported on first use, so a missing solver is a
-clear error naming the package to install.
+Each built-in back-end registers in ``harness.registry.SOLVERS`` when its package imports
+(the qpsolvers pattern); one whose package is missing is listed as not importing, with the
+package to install. Outside back-ends register the same way (entry-point group
+``harness.solvers``, or "file.py:function").
 """
 
 from __future__ import annotations
 
 import importlib
+import importlib.metadata
+import importlib.util
 from typing import Callable
 
 from ...errors import UserError
+from ...registry import SOLVERS, NotRegistered, RegistrationError
 from ..problem import Problem
 from ..solution import Solution
 
-#: solver name -> (module, pip package)
+#: built-in back-ends: solver name -> (module, pip package)
 REGISTRY: dict[str, tuple[str, str]] = {
     "clarabel": ("harness.inference.solvers.clarabel_", "clarabel"),
     "osqp": ("harness.inference.solvers.osqp_", "osqp"),
@@ -25,31 +30,45 @@ class SolverNotAvailable(UserError, ImportError):
     """The requested solver is unknown or its package is not installed."""
 
 
+class _Backend:
+    """A built-in back-end's ``solve``, imported on first use (cvxpy takes seconds to import)."""
+
+    def __init__(self, module: str):
+        self.module = module
+        self.__module__, self.__doc__ = module, f"solve(problem, **options) of {module}"
+
+    def __call__(self, problem: Problem, **options) -> Solution:
+        return self.load_target()(problem, **options)
+
+    def load_target(self) -> Callable[..., Solution]:
+        return importlib.import_module(self.module).solve
+
+
+def _register_builtins() -> None:
+    for name, (module, package) in REGISTRY.items():
+        if importlib.util.find_spec(package) is None:
+            SOLVERS.mark_broken(name, "built-in", f"needs the {package!r} package: pip install {package}")
+            continue
+        SOLVERS.register(name, _Backend(module), version=importlib.metadata.version(package), package=package,
+                         origin="built-in", description=f"{name} back-end ({module})")
+
+
 def get_solver(name: str) -> Callable[..., Solution]:
     """The ``solve`` function of back-end ``name``."""
-    if name not in REGISTRY:
-        raise SolverNotAvailable(f"unknown solver {name!r}; choose from {sorted(REGISTRY)}")
-    module, package = REGISTRY[name]
     try:
-        importlib.import_module(package)
-    except ImportError:
-        raise SolverNotAvailable(
-            f"solver {name!r} needs the {package!r} package: pip install {package}") from None
-    return importlib.import_module(module).solve
+        return SOLVERS.get(name).obj
+    except (NotRegistered, RegistrationError) as err:
+        raise SolverNotAvailable(str(err)) from None
 
 
 def available_solvers() -> list[str]:
     """Registered solvers whose package imports."""
-    out = []
-    for name in REGISTRY:
-        try:
-            get_solver(name)
-        except SolverNotAvailable:
-            continue
-        out.append(name)
-    return out
+    return SOLVERS.names()
 
 
 def solve(problem: Problem, solver: str = "clarabel", **options) -> Solution:
     """Solve ``problem`` with back-end ``solver`` (options are the back-end's keywords)."""
     return get_solver(solver)(problem, **options)
+
+
+_register_builtins()

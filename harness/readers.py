@@ -1,0 +1,93 @@
+"""Dataset sources: every way to make a Dataset is a reader ``read(path) -> Dataset``
+registered in ``harness.registry.READERS``, and ``load_dataset`` picks one by name or by
+what the folder holds (each reader's ``detect``).
+
+Built-in readers: "harness" (the shipped ground-truth folder format, README "Dataset
+format") and "measured" (a measured-data folder, docs/measured_data.md). A reader for
+another DEM engine or file format registers the same way (entry-point group
+``harness.readers``); the LAMMPS reader is one.
+"""
+
+from __future__ import annotations
+
+from functools import lru_cache
+from pathlib import Path
+
+from .dataset import Dataset
+from .errors import UserError
+from .registry import READERS
+
+REPO = Path(__file__).resolve().parents[1]
+#: the shipped ground-truth datasets
+SHIPPED = REPO / "datasets"
+
+
+def _is_harness_folder(path: Path) -> bool:
+    return (Path(path) / "dataset.json").is_file()
+
+
+def _is_measured_folder(path: Path) -> bool:
+    from .measured.config import CONFIG_NAME
+
+    return (Path(path) / CONFIG_NAME).is_file()
+
+
+@READERS.register("harness", detect=_is_harness_folder,
+                  description="ground-truth folder: particles/contacts/walls.parquet + dataset.json")
+def read_harness(path: str | Path) -> Dataset:
+    return Dataset.load(path)
+
+
+@READERS.register("measured", detect=_is_measured_folder,
+                  description="measured-data folder (measured.toml + particles/contacts tables), no true forces")
+def read_measured_dataset(path: str | Path) -> Dataset:
+    from .measured.reader import read_measured
+
+    return read_measured(path).dataset
+
+
+def resolve_dataset(name_or_path: str | Path) -> Path:
+    """A dataset location from a path or the name of a shipped dataset."""
+    path = Path(name_or_path)
+    if path.exists() and any(_detects(e, path) for e in READERS.entries()):
+        return path
+    if _is_harness_folder(SHIPPED / str(name_or_path)):
+        return SHIPPED / str(name_or_path)
+    names = ", ".join(sorted(p.name for p in SHIPPED.glob("*") if _is_harness_folder(p))[:6])
+    raise UserError(f"{name_or_path}: not a dataset folder nor a shipped dataset name "
+                    f"(`harness dataset list` shows them, e.g. {names})")
+
+
+def _detects(entry, path: Path) -> bool:
+    detect = entry.capabilities.get("detect")
+    try:
+        return bool(detect and detect(path))
+    except OSError:
+        return False
+
+
+def reader_for(path: str | Path, fmt: str | None = None):
+    """The registry entry that reads ``path``: ``fmt`` by name, else the first that detects it."""
+    if fmt:
+        return READERS.get(fmt)
+    for e in READERS.entries():
+        if _detects(e, Path(path)):
+            return e
+    raise UserError(f"{path}: no dataset reader recognises it (readers: {', '.join(READERS.names())}); "
+                    "name one with its format")
+
+
+def read_dataset(name_or_path: str | Path, fmt: str | None = None) -> Dataset:
+    """Read a dataset (shipped name, or a path in any registered format)."""
+    path = resolve_dataset(name_or_path) if fmt is None else Path(name_or_path)
+    entry = reader_for(path, fmt)
+    ds = entry.obj(path)
+    if not isinstance(ds, Dataset):
+        raise UserError(f"reader {entry.name!r} ({entry.origin}) returned {type(ds).__name__}, not a Dataset")
+    return ds
+
+
+@lru_cache(maxsize=8)
+def load_dataset(path: str) -> Dataset:
+    """A dataset, read once per process (scenario points share it)."""
+    return read_dataset(path)
