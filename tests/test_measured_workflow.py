@@ -216,7 +216,23 @@ def test_infer_measured_says_which_estimate_to_trust(tmp_path, monkeypatch, caps
     assert "which to trust (DEM validation, A in [0.1, 1)):" in out
     assert "f_e: trust the Monte-Carlo (estimate/true over 3 DEM cases: median 1.05, worst 1.05)" in out
     assert "theta_e: trust the regression (paper's form)" in out
+    assert "**Which to trust** (DEM validation `synthetic`, A in [0.1, 1)):" in (tmp_path / "o" / "report.md").read_text()
     assert main(args + ["--json"]) == 0
     rep = json.loads(capsys.readouterr().out)
     assert rep["recommendation"]["band"] == "[0.1, 1)" and rep["recommendation"]["f_e"]["use"] == "montecarlo"
     assert rep["f_e_regression"] is None and rep["f_e_regression_best"] is None
+
+
+def test_docs_show_the_generated_validation_summary(tmp_path):
+    from harness.measured.validation import DOC, DOC_BEGIN, DOC_END, OUT, doc_block, update_doc
+
+    doc = tmp_path / "doc.md"
+    doc.write_text(f"before\n{DOC_BEGIN}\nstale 5x\n{DOC_END}\nafter\n")
+    update_doc(doc, OUT)
+    text = doc.read_text()
+    assert text.startswith("before\n") and text.endswith(f"{DOC_END}\nafter\n") and "stale 5x" not in text
+    if not (OUT / "validation.csv").is_file():
+        pytest.skip("results/measured_validation/ not generated")
+    # docs/measured_data.md quotes what results/measured_validation/ holds now (rerun measured-validate)
+    assert doc_block(OUT) in DOC.read_text()
+    assert "Grid mode" in doc_block(OUT)

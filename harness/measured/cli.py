@@ -46,7 +46,7 @@ def register(subparsers) -> None:
                     "optionally with stress noise and missing stresses added first (seeded).")
     e.add_argument("dataset", metavar="DATASET", help="dataset folder or shipped dataset name")
     e.add_argument("folder", metavar="DIR", type=Path, help="output folder")
-    e.add_argument("--format", choices=("csv", "parquet"), default="csv")
+    e.add_argument("--format", choices=("csv", "parquet"), default="csv", help="table format (default csv)")
     e.add_argument("--length-unit", default="m", help="length unit of the tables (default m)")
     e.add_argument("--stress-unit", default="Pa", help="stress unit of the tables and of E (default Pa)")
     e.add_argument("--stress-noise", type=float, default=0.0, metavar="SCALE",
@@ -60,7 +60,10 @@ def register(subparsers) -> None:
         "measured-validate", help="validate the error estimates on the shipped DEM datasets",
         description="Export shipped E x P datasets with noise as measured data, run the infer-measured "
                     "workflow, and compare its error estimates with the true errors; writes "
-                    "results/measured_validation/ (table, figure, provenance).")
+                    "results/measured_validation/ (table, figure, provenance, and recommendation.json: which "
+                    "estimate to trust per band of A, which infer-measured prints) and rewrites the generated "
+                    "summary in docs/measured_data.md. Uses the fit of results/fig17 (run `harness run fig17` "
+                    "first) or, without it, its own cached fit.")
     v.add_argument("--replicates", type=int, default=8, help="Monte-Carlo replicates per dataset (default 8)")
     v.add_argument("--refit", action="store_true",
                    help="recompute the regression on A from the shipped grid (else use the cached fit)")
@@ -69,7 +72,7 @@ def register(subparsers) -> None:
                    help="validate on one dataset with the noise scaled so that A spans 1e-3..1e2 "
                         "(when the grid is not built); 'small80' is the 80-sphere packing of tests/data")
     v.add_argument("--workers", type=int, default=None, help="processes (default: CPU count)")
-    v.add_argument("--no-progress", action="store_true")
+    v.add_argument("--no-progress", action="store_true", help="no progress bar")
     v.set_defaults(func=run_validate)
 
 
@@ -153,7 +156,7 @@ def run_validate(args: argparse.Namespace) -> int:
 
     table = run_validation(out=args.out, replicates=args.replicates, refit=args.refit,
                            progress=not args.no_progress, sweep_dataset=args.sweep, workers=args.workers)
-    cols = [c for c in ("dataset", "A", "f_e_true", "f_e_reg_loo", "f_e_mc", "theta_e_true", "theta_e_reg_loo",
-                        "theta_e_mc", "coverage_2rmse") if c in table]
+    cols = [c for c in ("dataset", "A", "f_e_true", "f_e_reg_loo", "f_e_best_loo", "f_e_mc", "theta_e_true",
+                        "theta_e_reg_loo", "theta_e_best_loo", "theta_e_mc", "coverage_2rmse") if c in table]
     print(table[cols].to_string(index=False, float_format=lambda v: f"{v:.3g}"))
     return 0

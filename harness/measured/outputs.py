@@ -191,8 +191,12 @@ def report_markdown(res: MeasuredResult, figs: dict[str, Path]) -> str:
            "|mean trace of the measured stresses|).", "",
            "| estimate | f_e (fraction of <abs f>) | theta_e (deg) |", "|---|---|---|"]
     if reg is not None:
-        out.append(f"| regression on A (`{Path(reg.source).name}`, fitted on A in [{f(reg.A_min)}, {f(reg.A_max)}]) "
-                   f"| {f(s['f_e_regression'])} | {f(s['theta_e_regression'])} |")
+        fitted = f"`{Path(reg.source).name}`, fitted on {reg.A_column} in [{f(reg.A_min)}, {f(reg.A_max)}]"
+        out.append(f"| regression on A, paper's form ({fitted}) | {f(s['f_e_regression'])} | "
+                   f"{f(s['theta_e_regression'])} |")
+        if reg.has_best:
+            out.append(f"| regression on A, better form ({reg.chosen['f_e']}, {reg.chosen['theta_e_deg']}) | "
+                       f"{f(s['f_e_regression_best'])} | {f(s['theta_e_regression_best'])} |")
     if mc is not None and mc.per_class:
         labels = {"all": "all contacts", "above_mean": "abs f > <abs f>", "above_2mean": "abs f > 2 <abs f>"}
         for k, v in mc.per_class.items():
@@ -201,7 +205,15 @@ def report_markdown(res: MeasuredResult, figs: dict[str, Path]) -> str:
                        f"{f(v['theta_e_deg_sd'], '.2g')} |")
     out += ["", "f_e: mean over contacts of the error of the force magnitude, over the mean force magnitude; "
             "theta_e: mean angle between inferred and true force. See docs/measured_data.md for where "
-            "each estimate can be trusted.", ""]
+            "each estimate can be trusted.", "",
+            f"A lies in [{f(res.A_interval[0])}, {f(res.A_interval[1])}] (2 sigma, from the noise of the mean trace).",
+            ""]
+    rec = res.recommendation
+    if rec is None:
+        out += ["**Which to trust:** no DEM validation covers this A.", ""]
+    else:
+        out += [f"**Which to trust** (DEM validation `{rec['source']}`, A in {rec['band']}):", ""]
+        out += [f"- {q}: {rec[q]['text']}" for q in ("f_e", "theta_e") if q in rec] + [""]
     if res.warnings:
         out += ["## Warnings", ""] + [f"- {w}" for w in res.warnings] + [""]
     out += ["## Figures", ""]
