@@ -15,6 +15,7 @@ from pathlib import Path
 
 from .dataset import Dataset
 from .errors import UserError
+from .io.lammps import is_lammps_folder, read_lammps
 from .registry import READERS
 
 REPO = Path(__file__).resolve().parents[1]
@@ -44,6 +45,11 @@ def read_measured_dataset(path: str | Path) -> Dataset:
     from .measured.reader import read_measured
 
     return read_measured(path).dataset
+
+
+READERS.register("lammps", read_lammps, detect=is_lammps_folder,
+                 description="LAMMPS granular dumps (dump custom atoms, dump local pairs, fix wall/gran "
+                             "contacts) with a lammps.toml sidecar (harness.io.lammps)")
 
 
 def resolve_dataset(name_or_path: str | Path) -> Path:
