@@ -13,7 +13,8 @@ from ..analysis.regression_fit import PAPER, evaluate, fit_regression
 
 
 def regression_figure(opts: dict[str, Any], tidy: pd.DataFrame, agg, records, *, label, hue_groups):
-    """Two columns (f_e, theta_e): data with both fits on top, ratio fit / data below.
+    """Two columns (f_e, theta_e): data with the paper's fit and the best other form (lowest
+    leave-one-out error) on top, ratio fit / data below; the chosen one is marked.
 
     ``label`` and ``hue_groups`` are the axis-label and hue helpers of scenario_plots."""
     on = opts.get("regress_on", "A_true")
@@ -23,12 +24,13 @@ def regression_figure(opts: dict[str, Any], tidy: pd.DataFrame, agg, records, *,
     grid = np.geomspace(ok[on].min(), ok[on].max(), 200)
     for col, q in enumerate(("f_e", "theta_e_deg")):
         ax, rx = axes[0, col], axes[1, col]
-        names = [PAPER[q]] + ([fit["chosen"][q]] if fit["chosen"][q] != PAPER[q] else [])
+        others = {n: m.get("rms_log_loo", np.inf) for n, m in fit["models"][q].items() if n != PAPER[q] and "params" in m}
+        names = [PAPER[q]] + ([min(others, key=others.get)] if others else [])
         for name, g in hue_groups(ok, opts.get("hue")):
             ax.scatter(g[on], g[q], s=8, label=name or None)
         for style, name in zip(("k-", "r--"), names):
             m = fit["models"][q][name]
-            tag = "paper" if name == PAPER[q] else "chosen"
+            tag = ("paper" if name == PAPER[q] else "alternative") + (", chosen" if name == fit["chosen"][q] else "")
             par = ", ".join(f"{k}={v:.3g}" for k, v in m["params"].items())
             ax.plot(grid, evaluate(q, name, m["params"], grid), style, lw=1,
                     label=f"{tag}: {m['formula'].split(',')[0]} ({par}); LOO rms ln = {m.get('rms_log_loo', np.nan):.2f}")
@@ -38,7 +40,7 @@ def regression_figure(opts: dict[str, Any], tidy: pd.DataFrame, agg, records, *,
         ax.set_xscale("log")
         ax.set_ylabel(label(q))
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=5.5)
+        ax.legend(fontsize=5.5, loc="upper left" if q == "f_e" else "lower right")
         rx.axhline(1, color="0.4", lw=0.8)
         rx.axhspan(0.8, 1.25, color="0.9", zorder=0)
         rx.set_yscale("log")
