@@ -198,6 +198,11 @@ def _wall_rows(atoms: DumpFrame, order: np.ndarray, wall: dict, normal: np.ndarr
                centre: np.ndarray, radius: np.ndarray):
     """(atom indices, contact points, forces on the atoms) of one fix wall/gran plane."""
     fix = wall["fix"]
+    missing = [c for c in (f"f_{fix}[{k}]" for k in range(1, 8)) if c not in atoms.columns]
+    if missing:
+        raise LammpsInputError(f"{atoms.path}: wall {wall['name']!r} of {SIDECAR} names fix {fix!r}, but the atom "
+                               f"dump has no column {missing[0]} (dump f_{fix}[1] ... f_{fix}[7] of a fix "
+                               f"wall/gran with the contacts keyword)")
     flag, force, x = (atoms.column(f"f_{fix}[1]")[order], atoms.columns_of(*(f"f_{fix}[{k}]" for k in (2, 3, 4)))[order],
                       atoms.columns_of(*(f"f_{fix}[{k}]" for k in (5, 6, 7)))[order])
     touching = np.flatnonzero(flag != 0.0)
