@@ -380,8 +380,9 @@ def _perturbation_contract(name: str, obj: Any, caps: dict[str, Any]) -> dict[st
         raise RegistrationError("the first parameter must be the Dataset, positional: (ds, *, rng, **params)")
     if "rng" not in sig.parameters:
         raise RegistrationError("it must take a keyword argument 'rng' (a numpy Generator): (ds, *, rng, **params)")
-    if "draws" not in caps or not isinstance(caps["draws"], bool):
-        raise RegistrationError("declare draws=True or draws=False (whether it uses rng)")
+    caps.setdefault("draws", True)  # undeclared: assume it draws, so the seed enters the cache key
+    if not isinstance(caps["draws"], bool):
+        raise RegistrationError("draws= must be True or False (whether it uses rng)")
     params = [p for p in ps[1:] if p.name != "rng" and p.kind not in (p.VAR_POSITIONAL, p.VAR_KEYWORD)]
     caps["params"] = [p.name for p in params]
     caps["required"] = [p.name for p in params if p.default is p.empty]

@@ -2,7 +2,7 @@
 
 Table IV: per base state, std of |f|/<|f|>, std of sigma_vM/<sigma_vM> and the mean
 coordination. Fig. 3: stress-strain and coordination-strain curves of the 1.0 MPa
-runs, from the LIGGGHTS thermo log kept beside each dataset. Fig. 4: PDFs of the
+runs, from the LIGGGHTS thermo table of each dataset's run (harness.dem.history). Fig. 4: PDFs of the
 normalised contact-force magnitude and von Mises stress.
 """
 
@@ -18,8 +18,8 @@ import pandas as pd
 
 from ..conventions import von_mises
 from ..dataset import Dataset
-from ..dataset_cli import SHIPPED
-from ..dem.runner import THERMO_FILE
+from ..readers import SHIPPED
+from ..dem.history import thermo_of
 from ..equilibrium import COORDINATION_DEFINITION, contacts_per_particle
 from ..errors import UserError
 from ..provenance import provenance
@@ -69,7 +69,7 @@ def fig03_curves(root: Path = SHIPPED) -> pd.DataFrame:
     for geometry in GEOMETRIES:
         name = base_name(geometry, 1.0)
         ds = _load(name, root)
-        thermo = pd.read_csv(root / name / THERMO_FILE)
+        thermo = thermo_of(root / name)
         edge = ds.meta["provenance"]["dem_config"]["box_edge_m"]
         # drop each run's set-up row (LIGGGHTS counts wall forces twice there)
         thermo = thermo[(thermo["Atoms"] == ds.n_particles) & (thermo["run"].diff() == 0)]
@@ -130,9 +130,14 @@ def run(name: str, out_dir: Path, root: Path = SHIPPED) -> None:
         fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(9, 3.6))
         for geometry, g in curves.groupby("geometry", sort=False):
             ax1.plot(g["strain"], g["stress_pa"] / 1e6, label=geometry)
-            ax2.plot(g["strain"], g["coordination"], label=geometry)
+            line, = ax2.plot(g["strain"], g["coordination"], label=f"{geometry}: run, walls not counted")
+            # the dataset's coordination as Table IV and `harness dataset info` count it: walls included
+            z_walls = float(contacts_per_particle(_load(base_name(geometry, 1.0), root)).mean())
+            ax2.plot(g["strain"].iloc[-1], z_walls, marker="*", ms=9, ls="none", color=line.get_color(),
+                     label=f"{geometry}: dataset, walls counted (Table IV)")
         ax1.set(xlabel="strain (uniaxial: 1 - h/L; triaxial: 1 - V/L^3)", ylabel="wall stress (MPa)")
-        ax2.set(xlabel="strain", ylabel="coordination (pair contacts / particle)")
+        ax2.set(xlabel="strain", ylabel="coordination Z (contacts / particle)")
+        ax2.legend(fontsize=7)
         ax1.legend()
         ax1.set_title("Fig. 3a: stress-strain, 1.0 MPa runs", fontsize=9)
         ax2.set_title("Fig. 3b: coordination-strain", fontsize=9)

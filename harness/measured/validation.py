@@ -145,7 +145,7 @@ def run_validation(out: Path | None = None, replicates: int = 8, refit: bool = F
     fitted on the same packing (other seeds), so only the Monte-Carlo column is a fair test."""
     import os
 
-    from ..dataset_cli import resolve_dataset
+    from ..readers import resolve_dataset
 
     out = Path(out) if out is not None else OUT
     t0 = time.perf_counter()

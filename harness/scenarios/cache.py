@@ -14,7 +14,6 @@ file and moved into place with ``os.replace``, so a killed run never leaves a to
 
 from __future__ import annotations
 
-import base64
 import datetime
 import hashlib
 import json
@@ -22,7 +21,6 @@ import logging
 import os
 import tempfile
 import time
-import zlib
 from functools import lru_cache
 from pathlib import Path
 from typing import Any
@@ -31,6 +29,7 @@ import numpy as np
 
 from ..perturbations import chain_draws
 from ..registry import METHODS, METRICS, PERTURBATIONS, SOLVERS, code_hash
+from .point_result import decode_array, encode_array  # noqa: F401 -- entries store arrays in this form
 
 log = logging.getLogger(__name__)
 
@@ -128,19 +127,6 @@ def key_material(point, canonical_inference: dict[str, Any]) -> dict[str, Any]:
 
 def point_key(material: dict[str, Any]) -> str:
     return hashlib.sha256(json.dumps(material, sort_keys=True, default=str).encode()).hexdigest()[:32]
-
-
-def encode_array(a: np.ndarray, exact: bool = False) -> dict[str, Any]:
-    """A compact JSON form: float32 (float64 when ``exact``), zlib, base64."""
-    dtype = "float64" if exact else "float32"
-    arr = np.ascontiguousarray(a, dtype=dtype)
-    return {"dtype": dtype, "shape": list(arr.shape),
-            "data": base64.b64encode(zlib.compress(arr.tobytes(), 6)).decode("ascii")}
-
-
-def decode_array(d: dict[str, Any]) -> np.ndarray:
-    raw = zlib.decompress(base64.b64decode(d["data"]))
-    return np.frombuffer(raw, dtype=d["dtype"]).reshape(d["shape"])
 
 
 class PointCache:

@@ -15,8 +15,7 @@ from collections.abc import Callable
 from typing import Any
 
 from ..errors import UserError
-from .cache import encode_array
-from .point_result import PointResult
+from .point_result import PointResult, encode_array
 from .spec import Point
 
 Evaluator = Callable[[Point], PointResult]
@@ -52,6 +51,9 @@ def run_point(point: Point) -> dict[str, Any]:
     """Evaluate one point; exceptions become a failed outcome carrying the message and traceback."""
     t0 = time.perf_counter()
     try:
+        if point.plugins:
+            from .spec import import_plugins
+            import_plugins(point.plugins)
         res = get_evaluator(point.evaluator)(point)
         arrays = {k: encode_array(v) for k, v in res.arrays.items()} if point.contact_arrays else {}
         out = {"ok": True, "status": res.status, "metrics": {k: float(v) for k, v in res.metrics.items()},

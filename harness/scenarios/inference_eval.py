@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import dataclasses
 import logging
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -26,7 +26,9 @@ from ..perturbations import apply_chain
 from ..readers import load_dataset
 from ..registry import METHODS
 from .point_result import PointResult
-from .spec import Point
+
+if TYPE_CHECKING:
+    from .spec import Point
 
 log = logging.getLogger(__name__)
 
@@ -43,6 +45,10 @@ def canonical_inference_settings(settings: dict[str, Any]) -> dict[str, Any]:
         METHODS.get(name)  # unknown names fail here, before any point runs
         return {"method_name": name, **dict(sorted(own.items()))}
     fixed = BUILTIN_EQ12[name][0]
+    known = [f.name for f in dataclasses.fields(InferenceSettings)]
+    unknown = sorted(set(own) - set(known))
+    if unknown:
+        raise UserError(f"unknown setting(s) {', '.join(unknown)} for method {name!r}; known: {', '.join(known)}")
     merged = {**own, **fixed}
     try:
         full = InferenceSettings(**{k: (tuple(sorted(v.items())) if k == "solver_options" else v)

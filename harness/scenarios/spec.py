@@ -11,6 +11,7 @@ A value ``"$var"`` is replaced by the variable's value; ``"...${var}..."`` is te
 from __future__ import annotations
 
 import copy
+import importlib
 import itertools
 import re
 
@@ -20,20 +21,17 @@ from typing import Any
 
 from ..errors import UserError
 from ..toml_files import read_toml
+from .validate import ScenarioError, validate_scenario
 
 KINDS = ("inference", "dem")
 _VAR = re.compile(r"\$\{(\w+)\}|\$(\w+)")
 _TOP_KEYS = {"title", "paper_ref", "order", "kind", "description", "seed", "replicates", "dataset", "inference",
-             "chain", "sweep", "cases", "evaluator", "outputs", "expect", "dem_name"}
+             "chain", "sweep", "cases", "evaluator", "outputs", "expect", "dem_name", "plugins"}
 
 
 #: columns of the tidy table that an axis may not be named after (an axis named like a
 #: dataset column, e.g. ``geometry``, must carry the same values)
 RESERVED = {"replicate", "chain", "seed", "ok", "status", "failure", "cached", "elapsed_s", "n_replicates"}
-
-
-class ScenarioError(UserError):
-    """A scenario file is malformed: the message names the file and the key."""
 
 
 @dataclass(frozen=True)
@@ -49,6 +47,8 @@ class Point:
     replicate: int
     evaluator: str = "inference"
     contact_arrays: bool = False
+    #: modules or "file.py" paths imported before the point runs (they register plugins)
+    plugins: tuple[str, ...] = ()
 
     def describe(self) -> str:
         """A one-line description (for failure reports)."""
@@ -79,6 +79,7 @@ class Scenario:
     outputs: dict[str, Any]
     expect: list[dict[str, Any]]
     raw: dict[str, Any] = field(repr=False)
+    plugins: tuple[str, ...] = ()
 
     @property
     def axes(self) -> list[str]:
@@ -136,11 +137,35 @@ def parse_scenario(raw: dict[str, Any], path: Path) -> Scenario:
         seed=int(raw.get("seed", 0)), replicates=replicates, dataset=raw.get("dataset", ""),
         inference=dict(raw.get("inference", {})), chain=chain, sweep=sweep, cases=cases,
         evaluator=raw.get("evaluator", "inference"), outputs=dict(raw.get("outputs", {})),
-        expect=list(raw.get("expect", [])), raw=raw,
+        expect=list(raw.get("expect", [])), raw=raw, plugins=tuple(_plugin_paths(raw.get("plugins", []), path)),
     )
     if kind == "inference":
-        expand(scenario, resolve=lambda name: name)  # fail early on unknown variables
+        import_plugins(scenario.plugins, path)
+        # every step, setting and output checked before any point runs
+        validate_scenario(scenario, expand(scenario, resolve=lambda name: name))
     return scenario
+
+
+def import_plugins(plugins: tuple[str, ...], where: Path | str = "") -> None:
+    """Import the modules or ``.py`` files a scenario names under ``plugins`` (their
+    decorators register steps, metrics or methods); relative paths are from ``where``'s folder."""
+    from ..registry import RegistrationError, _import_file
+
+    for name in plugins:
+        try:
+            if name.endswith(".py"):
+                path = Path(name)
+                if not path.is_absolute() and where:
+                    path = Path(where).parent / path
+                _import_file(path.resolve()) if path.is_file() else _missing(path)
+            else:
+                importlib.import_module(name)
+        except (ImportError, RegistrationError) as err:
+            raise ScenarioError(f"{where}: plugins: cannot import {name!r} ({type(err).__name__}: {err})") from None
+
+
+def _missing(path: Path) -> None:
+    raise ImportError(f"no file {path}")
 
 
 def _substitute(value: Any, env: dict[str, Any], where: str) -> Any:
@@ -221,13 +246,22 @@ def expand(scenario: Scenario, resolve=None, missing: dict[str, str] | None = No
         for rep in range(scenario.replicates):
             points.append(Point(scenario=scenario.name, labels=labels, dataset=path, chain=tuple(steps),
                                 inference=inference, seed=scenario.seed, replicate=rep,
-                                evaluator=scenario.evaluator, contact_arrays=scenario.contact_arrays))
+                                evaluator=scenario.evaluator, contact_arrays=scenario.contact_arrays,
+                                plugins=scenario.plugins))
     return points
+
+
+def _plugin_paths(plugins: Any, path: Path) -> list[str]:
+    """``plugins`` entries with ``.py`` paths made absolute (relative to the scenario file)."""
+    if isinstance(plugins, str) or not all(isinstance(p, str) for p in plugins):
+        raise ScenarioError(f"{path}: plugins must be a list of module names or .py paths")
+    return [str((path.parent / p).resolve()) if p.endswith(".py") and not Path(p).is_absolute() else p
+            for p in plugins]
 
 
 def resolve_dataset_for(scenario: Scenario, name: str) -> Path:
     """A dataset path relative to the scenario file, else a shipped dataset name."""
-    from ..dataset_cli import resolve_dataset
+    from ..readers import resolve_dataset
 
     local = (scenario.path.parent / name)
     if (local / "dataset.json").is_file():

@@ -1,0 +1,230 @@
+"""The extension mechanism: outside perturbations, metrics and methods register like the
+built-ins, are checked when they register, run in scenarios, and leave other points cached."""
+
+from __future__ import annotations
+
+import ast
+import textwrap
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from harness.dem.assemble import assemble_stage
+from harness.dem.config import DemConfig
+from harness.errors import UserError
+from harness.registry import METHODS, METRICS, PERTURBATIONS, RegistrationError
+from harness.scenarios.cache import PointCache
+from harness.scenarios.regenerate import run_scenarios
+from harness.scenarios.spec import ScenarioError, load_scenario
+
+from .datafiles import SMALL_CONFIG, SMALL_STAGE, SMALL_WALL_POSITIONS
+
+REPO = Path(__file__).resolve().parents[1]
+
+PLUGIN = '''
+"""An outside error source and an outside metric, registered without touching harness/."""
+import numpy as np
+from harness.registry import METRICS, PERTURBATIONS
+
+
+@PERTURBATIONS.register("wall_stress_bias_test", draws=False, bounds={"factor": (0.0, 10.0)})
+def wall_stress_bias(ds, *, rng, factor):
+    """Stresses of the particles touching a wall multiplied by factor (a boundary artefact)."""
+    touching = np.zeros(ds.n_particles, bool)
+    touching[ds.contact_p[ds.is_wall_contact]] = True
+    stress = ds.stress_pa.copy()
+    stress[touching] *= factor
+    return ds.replace(stress_pa=stress)
+
+
+@METRICS.register("max_force_error_test", unit="1", label="max error")
+def max_force_error(ev):
+    """Largest | |f| - |f_GT| | over the true contacts, divided by <|f_GT|>."""
+    t = ev.true_contacts
+    d = np.linalg.norm(ev.forces_n[t], axis=1) - np.linalg.norm(ev.measured.force_n[t], axis=1)
+    return float(np.abs(d).max() / ev.mean_true_n)
+'''
+
+
+@pytest.fixture(scope="module")
+def small(tmp_path_factory) -> Path:
+    ds = assemble_stage(SMALL_STAGE, DemConfig(**SMALL_CONFIG), SMALL_WALL_POSITIONS,
+                        {"name": "small", "loading": {"geometry": "uniaxial", "pressure_pa": 1e5},
+                         "materials": {"youngs_modulus_pa": 1e9, "friction_pp": 0.4}})
+    return ds.save(tmp_path_factory.mktemp("ext") / "small")
+
+
+def scenario(folder: Path, name: str, body: str) -> Path:
+    path = folder / f"{name}.toml"
+    path.write_text(textwrap.dedent(body))
+    return path
+
+
+def test_outside_step_and_metric_run_and_other_points_stay_cached(tmp_path, small):
+    cache = PointCache(tmp_path / "cache")
+    unrelated = load_scenario(scenario(tmp_path, "unrelated", f"""
+        title = "unrelated"
+        dataset = "{small}"
+        seed = 1
+        replicates = 2
+        [[chain]]
+        step = "stress_noise"
+        scale = 1.0
+        """))
+    first = run_scenarios([unrelated], tmp_path / "results", cache, executor="serial")
+    assert first.summary.n_computed == 2
+    (tmp_path / "my_errors.py").write_text(PLUGIN)
+    new = load_scenario(scenario(tmp_path, "wallbias", f"""
+        title = "wall bias"
+        dataset = "{small}"
+        plugins = ["my_errors.py"]
+        [[chain]]
+        step = "wall_stress_bias_test"
+        factor = "$factor"
+        [sweep]
+        factor = [1.0, 1.5]
+        [outputs]
+        metrics = ["f_e", "max_force_error_test"]
+        """))
+    entry = PERTURBATIONS.get("wall_stress_bias_test")
+    assert entry.origin.startswith("file ") and entry.capabilities["params"] == ["factor"]
+    regen = run_scenarios([new], tmp_path / "results", cache, executor="serial")
+    assert regen.written == ["wallbias"] and not regen.summary.failures
+    metrics = {r.point.labels["factor"]: r.outcome["metrics"] for r in regen.summary.records}
+    assert metrics[1.0]["max_force_error_test"] < 1e-5 < metrics[1.5]["max_force_error_test"]
+    assert metrics[1.5]["f_e"] > 0.01
+    # the unrelated scenario: every point from the cache (its metrics re-measured from the
+    # stored forces, since a metric was added), no solve
+    again = run_scenarios([unrelated], tmp_path / "results", cache, executor="serial")
+    assert again.summary.n_computed == 0 and again.summary.n_cached == 2
+    rec = again.summary.records[0]
+    assert "max_force_error_test" in rec.outcome["metrics"]
+    assert rec.outcome["metrics"]["f_e"] == first.summary.records[0].outcome["metrics"]["f_e"]
+
+
+def test_a_step_named_by_file_and_function(tmp_path, small):
+    (tmp_path / "steps.py").write_text(textwrap.dedent('''
+        def halve(ds, *, rng, frac=0.5):
+            return ds.replace(stress_pa=ds.stress_pa * frac)
+        '''))
+    s = load_scenario(scenario(tmp_path, "spec", f"""
+        title = "spec"
+        dataset = "{small}"
+        [[chain]]
+        step = "{tmp_path / 'steps.py'}:halve"
+        """))
+    regen = run_scenarios([s], tmp_path / "results", PointCache(None), executor="serial")
+    assert regen.summary.records[0].outcome["metrics"]["f_e"] == pytest.approx(0.5, rel=1e-3)
+
+
+def test_contracts_are_checked_when_a_piece_registers():
+    with pytest.raises(RegistrationError, match=r"perturbation 'bad_step_test' .*keyword argument 'rng'"):
+        PERTURBATIONS.register("bad_step_test", lambda ds, scale: ds)
+    with pytest.raises(RegistrationError, match=r"bounds for unknown parameter.*'sigma'"):
+        PERTURBATIONS.register("bad_bounds_test", lambda ds, *, rng, scale: ds, bounds={"sigma": (0, 1)})
+    with pytest.raises(RegistrationError, match="declare unit="):
+        METRICS.register("bad_metric_test", lambda ev: 0.0, label="x")
+    with pytest.raises(RegistrationError, match="a method takes"):
+        METHODS.register("bad_method_test", lambda measured: None)
+    with pytest.raises(RegistrationError, match="already registered by built-in"):
+        PERTURBATIONS.register("stress_noise", lambda ds, *, rng: ds)
+
+
+def test_a_plugin_that_does_not_import_is_named(tmp_path, small):
+    path = scenario(tmp_path, "broken", f"""
+        title = "broken"
+        dataset = "{small}"
+        plugins = ["no_such_module_for_harness"]
+        """)
+    with pytest.raises(ScenarioError, match="plugins: cannot import 'no_such_module_for_harness'"):
+        load_scenario(path)
+    with pytest.raises(UserError, match=r"no_such_file.py"):
+        PERTURBATIONS.get(f"{tmp_path}/no_such_file.py:step")
+
+
+@pytest.mark.parametrize("body, message", [
+    ('[[chain]]\nstep = "stress_noize"\nscale = 1.0', "unknown perturbation 'stress_noize'; registered: .*centre_noise"),
+    ('[[chain]]\nstep = "stress_noise"\nsigma = 1.0', "unknown parameter.s. sigma; missing scale; its parameters: scale"),
+    ('[[chain]]\nstep = "missing_contacts"\nn_c = -0.1', r"n_c = -0.1 is outside \[0, 1\]"),
+    ('[outputs]\nplot = "curv"', "outputs.plot = 'curv': unknown plot; choose from curve, binned, pdf, regression"),
+    ('[outputs]\nplot = "curve"\nx = "n_p"\ny = ["f_ee"]', "outputs.y: 'f_ee' is not a metric; choose from f_e"),
+    ('[outputs]\nmetrics = ["theta_e"]', "unknown metric 'theta_e'; choose from theta_e_deg"),
+    ('[outputs]\ncolour = "red"', "outputs.colour: unknown key; known: plot"),
+    ('[inference]\ntoll = 1e-4', "inference: unknown setting.s. toll"),
+    ('[inference]\nmethod = "no_such_method"', "unknown method 'no_such_method'; registered: method1"),
+    ('[sweep]\nn_p = [0.1]\n[[cases.m]]\nlabel = "a"\ndataset = "x"\n[[expect]]\nmetric = "f_e"\ntrend = "up"',
+     "trend 'up'; choose from increasing"),
+])
+def test_scenario_mistakes_are_named_before_any_point_runs(tmp_path, small, body, message):
+    path = scenario(tmp_path, "bad", f'title = "bad"\ndataset = "{small}"\n' + body + "\n")
+    with pytest.raises(ScenarioError, match=message) as err:
+        load_scenario(path)
+    assert str(path) in str(err.value)
+
+
+# ---- layering --------------------------------------------------------------------------
+
+def _imports() -> dict[str, set[str]]:
+    """harness module -> the harness modules it imports (at any level of the file)."""
+    root = REPO / "harness"
+    graph: dict[str, set[str]] = {}
+    for path in root.rglob("*.py"):
+        parts = path.relative_to(REPO).with_suffix("").parts
+        name = ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+        package = name if path.name == "__init__.py" else name.rpartition(".")[0]
+        out = set()
+        tree = ast.parse(path.read_text())
+        typing_only = {id(n) for b in ast.walk(tree) if isinstance(b, ast.If) and "TYPE_CHECKING" in ast.unparse(b.test)
+                       for stmt in b.body for n in ast.walk(stmt)}
+        for node in ast.walk(tree):
+            if id(node) in typing_only:  # imports for type hints only never run
+                continue
+            if isinstance(node, ast.ImportFrom):
+                base = package.split(".")
+                mod = node.module or ""
+                if node.level:
+                    base = base[: len(base) - node.level + 1]
+                    mod = ".".join(base + ([mod] if mod else []))
+                if mod.startswith("harness"):
+                    out.add(mod)
+                    out.update(f"{mod}.{a.name}" for a in node.names)
+            elif isinstance(node, ast.Import):
+                out.update(a.name for a in node.names if a.name.startswith("harness"))
+        graph[name] = out
+    return {m: {d for d in deps if d in graph and d != m} for m, deps in graph.items()}
+
+
+CLI_MODULES = {"harness.cli", "harness.dataset_cli", "harness.regenerate"}
+
+
+def _is_cli(module: str) -> bool:
+    return module in CLI_MODULES or module.endswith(".cli")
+
+
+def test_library_modules_do_not_import_the_clis():
+    graph = _imports()
+    bad = {m: sorted(d for d in deps if _is_cli(d)) for m, deps in graph.items() if not _is_cli(m)}
+    assert {m: d for m, d in bad.items() if d} == {}
+
+
+def test_no_import_cycles():
+    graph = _imports()
+    state: dict[str, int] = {}
+    cycles = []
+
+    def visit(m, stack):
+        state[m] = 1
+        for d in sorted(graph[m]):
+            if state.get(d) == 1:
+                cycles.append(stack[stack.index(d):] + [d])
+            elif d not in state:
+                visit(d, stack + [d])
+        state[m] = 2
+
+    for m in sorted(graph):
+        if m not in state:
+            visit(m, [m])
+    # a package importing its own submodules (harness.inference -> harness.inference.api) is not a cycle
+    real = [c for c in cycles if not any(b.startswith(a + ".") for a, b in zip(c, c[1:]))]
+    assert real == []
