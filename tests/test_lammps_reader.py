@@ -164,3 +164,21 @@ def test_missing_sidecar_is_a_clear_error(tmp_path):
     (folder / "lammps.toml").unlink()
     with pytest.raises(LammpsInputError, match="no lammps.toml"):
         read_lammps(folder)
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(shutil.which("lmp") is None, reason="LAMMPS (lmp, Debian package lammps) is not installed")
+def test_deck_rerun_gives_a_static_packing(tmp_path):
+    """Rerun in.granular (about 40 s) and read what it writes: at rest, forces recovered."""
+    import subprocess
+
+    for name in ("in.granular", "lammps.toml"):
+        shutil.copy(LAMMPS_RUN / name, tmp_path / name)
+    subprocess.run(["lmp", "-in", "in.granular", "-log", "none", "-screen", "none"], cwd=tmp_path,
+                   check=True, timeout=600)
+    assert (tmp_path / "summary.txt").read_text().splitlines()[-1].startswith("RELAXED")
+    fresh = read_lammps(tmp_path)
+    assert fresh.meta["equilibrium"]["equilibrium_residual"] <= GLOBAL_TOL
+    assert fresh.meta["equilibrium"]["max_force_residual"] <= PARTICLE_TOL
+    result = infer(fresh)
+    assert np.linalg.norm(result.forces_n - fresh.force_n) / np.linalg.norm(fresh.force_n) < 1e-6

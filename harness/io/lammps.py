@@ -107,14 +107,12 @@ def read_lammps(path: str | Path) -> Dataset:
     walls = side["walls"]
     wall_normal = np.array([w["normal"] for w in walls], float).reshape(-1, 3)
     wall_point = np.array([w["point"] for w in walls], float).reshape(-1, 3)
-    pw, ww, xw, fw = [], [], [], []
-    for k, w in enumerate(walls):
-        rows, x, f = _wall_rows(atoms, order, w, wall_normal[k], wall_point[k], centre, radius)
-        pw.append(rows), ww.append(np.full(len(rows), k)), xw.append(x), fw.append(f)
-    p_w = np.concatenate(pw) if walls else np.zeros(0, np.int64)
-    w_w = np.concatenate(ww) if walls else np.zeros(0, np.int64)
-    x_w = np.vstack(xw) if walls else np.zeros((0, 3))
-    f_w = np.vstack(fw) if walls else np.zeros((0, 3))
+    per_wall = [_wall_rows(atoms, order, w, wall_normal[k], wall_point[k], centre, radius)
+                for k, w in enumerate(walls)]  # one vectorised pass per wall plane
+    p_w = np.concatenate([np.zeros(0, np.int64), *(rows for rows, _, _ in per_wall)])
+    w_w = np.concatenate([np.zeros(0, np.int64), *(np.full(len(rows), k) for k, (rows, _, _) in enumerate(per_wall))])
+    x_w = np.vstack([np.zeros((0, 3)), *(x for _, x, _ in per_wall)])
+    f_w = np.vstack([np.zeros((0, 3)), *(f for _, _, f in per_wall)])
     n_w = wall_normal[w_w]
     mats = side["materials"]
     if mats["friction_pw"] == 0.0:
@@ -175,7 +173,7 @@ def _atom_indices(frame: DumpFrame, values: np.ndarray, ids: np.ndarray) -> np.n
     return found
 
 
-def _pair_rows(pairs: DumpFrame, cols: dict[str, Any], ids: np.ndarray):
+def _pair_rows(pairs: DumpFrame, cols: dict[str, Any], ids: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(p, q, force on p) of every pair row; a self or repeated pair is an error naming its line."""
     p = _atom_indices(pairs, pairs.column(cols["id_i"]), ids)
     q = _atom_indices(pairs, pairs.column(cols["id_j"]), ids)
@@ -195,7 +193,7 @@ def _pair_rows(pairs: DumpFrame, cols: dict[str, Any], ids: np.ndarray):
 
 
 def _wall_rows(atoms: DumpFrame, order: np.ndarray, wall: dict, normal: np.ndarray, point: np.ndarray,
-               centre: np.ndarray, radius: np.ndarray):
+               centre: np.ndarray, radius: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(atom indices, contact points, forces on the atoms) of one fix wall/gran plane."""
     fix = wall["fix"]
     missing = [c for c in (f"f_{fix}[{k}]" for k in range(1, 8)) if c not in atoms.columns]
@@ -203,8 +201,9 @@ def _wall_rows(atoms: DumpFrame, order: np.ndarray, wall: dict, normal: np.ndarr
         raise LammpsInputError(f"{atoms.path}: wall {wall['name']!r} of {SIDECAR} names fix {fix!r}, but the atom "
                                f"dump has no column {missing[0]} (dump f_{fix}[1] ... f_{fix}[7] of a fix "
                                f"wall/gran with the contacts keyword)")
-    flag, force, x = (atoms.column(f"f_{fix}[1]")[order], atoms.columns_of(*(f"f_{fix}[{k}]" for k in (2, 3, 4)))[order],
-                      atoms.columns_of(*(f"f_{fix}[{k}]" for k in (5, 6, 7)))[order])
+    flag = atoms.column(f"f_{fix}[1]")[order]
+    force = atoms.columns_of(*(f"f_{fix}[{k}]" for k in (2, 3, 4)))[order]
+    x = atoms.columns_of(*(f"f_{fix}[{k}]" for k in (5, 6, 7)))[order]
     touching = np.flatnonzero(flag != 0.0)
     x, force = x[touching], force[touching]
     off = np.abs((x - point) @ normal)
