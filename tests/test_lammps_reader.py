@@ -115,6 +115,18 @@ def test_read_through_the_reader_interface_and_exact_recovery(ds):
     assert result.force_errors["all"].f_e < 1e-6
 
 
+def test_registered_perturbations_run_on_it(ds):
+    """The LAMMPS dataset goes through named perturbation steps like a LIGGGHTS one; a change
+    of length unit leaves the noisy inference unchanged (the method-3 invariance)."""
+    from harness.perturbations import apply_chain
+
+    noisy = apply_chain(ds, [("stress_noise", {"scale": 1.0})], seed=3)
+    base = infer(noisy, truth=ds)
+    moved = infer(apply_chain(noisy, [("unit_change", {"metres_per_unit": 1e-6})], seed=3), truth=noisy)
+    assert 0.01 < base.force_errors["all"].f_e < 1.0  # noise at E x 1e-4 on 0.1 MPa stresses: 0.16 measured
+    assert np.linalg.norm(moved.forces_n - base.forces_n) / np.linalg.norm(base.forces_n) < 1e-4
+
+
 def test_save_and_load_round_trip(ds, tmp_path):
     back = Dataset.load(ds.save(tmp_path / "lammps_small"))
     assert_allclose(back.force_n, ds.force_n)

@@ -1,1 +1,1 @@
-"""Readers of LIGGGHTS output files (one module per format)."""
+"""Readers of DEM output files (LIGGGHTS and LAMMPS dumps, the LIGGGHTS log), one module per format."""

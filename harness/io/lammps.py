@@ -30,7 +30,6 @@ are exact: K_st f / V. The last frame of each dump is read; their timesteps must
 
 from __future__ import annotations
 
-import difflib
 import logging
 from pathlib import Path
 from typing import Any
@@ -38,10 +37,11 @@ from typing import Any
 import numpy as np
 
 from ..conventions import WALL
-from ..dataset import Dataset, positions_in
+from ..dataset import Dataset
 from ..equilibrium import equilibrium_report
 from ..errors import UserError
 from ..operators import stresses_from_forces
+from ..table_checks import did_you_mean, positions_in
 from ..toml_files import read_toml
 from .liggghts_dump import DumpFormatError, DumpFrame, read_last_frame
 
@@ -272,8 +272,7 @@ def _read_sidecar(path: Path) -> dict[str, Any]:
 def _check_keys(path: Path, table: str, values: dict, where: str | None = None) -> None:
     for key in values:
         if key not in _KEYS[table]:
-            close = difflib.get_close_matches(key, _KEYS[table], n=1)
-            hint = f" (did you mean {close[0]!r}?)" if close else f" (allowed: {', '.join(sorted(_KEYS[table]))})"
+            hint = did_you_mean(key, _KEYS[table]) or f" (allowed: {', '.join(sorted(_KEYS[table]))})"
             raise LammpsInputError(f"{where or path}: unknown key {key!r}" + (f" in [{table}]" if table else "")
                                    + hint)
 
