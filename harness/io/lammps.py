@@ -18,7 +18,8 @@ A LAMMPS folder holds three files (names can be changed in the sidecar's ``[file
     ``compute pair/local fx fy fz p1 p2 p3 cutoff radius`` (pair_style granular): by
     default columns ``c_pid[1] c_pid[2]`` (ids i, j) and ``c_pf[1..3]`` (normal force on
     i), ``c_pf[4..6]`` (tangential force on i). ``tests/data/lammps_small/in.granular``
-    is a deck that writes exactly these.
+    is a deck that writes exactly these. Write both dumps with ``dump_modify ... format
+    float %.17g``: LAMMPS's default 6 digits put a floor of ~1e-6 on every residual.
 
 Conventions (spec section 2): p = atom i, q = atom j, f = normal + tangential force on i
 by j, n = (c_i - c_j)/|c_i - c_j|, contact point c_i - (R_i - delta/2) n, where
