@@ -31,7 +31,14 @@ from .spec import Scenario
 log = logging.getLogger(__name__)
 
 DATASET_COLUMNS = ("dataset", "geometry", "pressure_pa", "youngs_modulus_pa", "n_particles", "size_ratio")
-NON_METRICS = {"replicate", "seed", "elapsed_s", "cached", "ok"}
+NON_METRICS = {"replicate", "seed", "elapsed_s", "cached", "ok", "in_means"}
+#: solver statuses whose point enters means and fits ("ok": an evaluator without a solver)
+OPTIMAL = ("optimal", "ok")
+#: a cell whose mean zeroed fraction reaches this has every inferred force at zero: a degenerate
+#: optimum (method 1 with deleted contacts: only f = 0 satisfies K_eq f = 0), a result, not a failure
+DEGENERATE_ZEROED = 0.999
+#: metrics shown in percent in the paper-style tables (fractions of <|f_GT|>, of contacts, of stress)
+PERCENT_PREFIXES = ("f_e", "f_n_e", "zeroed_fraction", "virtual_force", "sigma_e")
 
 
 @lru_cache(maxsize=256)
@@ -59,7 +66,8 @@ def tidy_frame(scenario: Scenario, records: list[PointRecord]) -> pd.DataFrame:
         row.update(dataset_meta(p.dataset))
         row.update({f"inference_{k}": v for k, v in rec.material["inference"].items()})
         row.update({"chain": chain_text(p.chain), "seed": p.seed, "ok": rec.ok,
-                    "status": out.get("status", "error"), "failure": out.get("error", ""),
+                    "status": out.get("status", "error"),
+                    "in_means": rec.ok and out.get("status") in OPTIMAL, "failure": out.get("error", ""),
                     "cached": rec.cached, "elapsed_s": out.get("elapsed_s", np.nan)})
         row.update(out.get("metrics", {}))
         rows.append(row)
@@ -77,21 +85,50 @@ def group_columns(tidy: pd.DataFrame, scenario: Scenario) -> list[str]:
     return [c for c in [*scenario.axes, "dataset"] if c in tidy.columns]
 
 
+def included(tidy: pd.DataFrame) -> pd.Series:
+    """Rows that enter means and fits: the point ran and its solve was optimal."""
+    if "in_means" in tidy.columns:
+        return tidy["in_means"].astype(bool)
+    return tidy["ok"].astype(bool) & tidy["status"].isin(OPTIMAL)
+
+
+def excluded_text(statuses: pd.Series) -> str:
+    """'2 of 3 numerical_error' for the points of one cell left out of its mean ('' if none)."""
+    left = statuses[~statuses.isin(OPTIMAL)]
+    if left.empty:
+        return ""
+    counts = left.value_counts()
+    return ", ".join(f"{n} of {len(statuses)} {st}" for st, n in counts.items())
+
+
 def aggregate_frame(tidy: pd.DataFrame, scenario: Scenario) -> pd.DataFrame:
-    """Mean, sd and count of every metric over replicates, per sweep cell (failed points excluded)."""
+    """Mean, sd and count of every metric over replicates, per sweep cell.
+
+    Only optimal points enter the means (``n_replicates`` counts them); ``n_points`` counts
+    the cell's points and ``excluded`` says which were left out and why (failed points have
+    status "error"). A cell with no optimal point keeps its row, with NaN means."""
     groups = group_columns(tidy, scenario)
     metrics = metric_columns(tidy, scenario)
-    ok = tidy[tidy["ok"]]
-    if ok.empty:
+    if tidy.empty:
         return pd.DataFrame(columns=groups)
-    g = ok.groupby(groups, sort=False, dropna=False)
-    agg = g[metrics].agg(["mean", "std"])
-    agg.columns = [f"{m}_{'sd' if s == 'std' else s}" for m, s in agg.columns]
-    agg.insert(0, "n_replicates", g.size())
+    keep = included(tidy)
+    g_all = tidy.groupby(groups, sort=False, dropna=False)
+    cells = g_all.size().rename("n_points").to_frame()
+    cells["excluded"] = g_all["status"].agg(excluded_text)
+    g = tidy[keep].groupby(groups, sort=False, dropna=False)
+    if metrics and keep.any():
+        agg = g[metrics].agg(["mean", "std"])
+        agg.columns = [f"{m}_{'sd' if s == 'std' else s}" for m, s in agg.columns]
+        agg.insert(0, "n_replicates", g.size())
+        agg = cells.join(agg, how="left")
+    else:  # no point to average: the cells keep their counts and reasons
+        agg = cells.assign(n_replicates=0)
+    agg["n_replicates"] = agg["n_replicates"].fillna(0).astype(int)
     agg = agg.reset_index()
-    extra = [c for c in DATASET_COLUMNS[1:] if c in ok.columns and c not in groups]
-    first = g[extra].first().reset_index(drop=True)
-    return pd.concat([agg[groups], first, agg.drop(columns=groups)], axis=1)
+    extra = [c for c in DATASET_COLUMNS[1:] if c in tidy.columns and c not in groups]
+    first = g_all[extra].first().reset_index(drop=True)
+    lead = ["n_replicates", "n_points", "excluded"]
+    return pd.concat([agg[groups], first, agg[lead], agg.drop(columns=groups + lead)], axis=1)
 
 
 def fmt(mean: float, sd: float | None = None) -> str:
@@ -115,21 +152,57 @@ def shown_metrics(scenario: Scenario, agg: pd.DataFrame) -> list[str]:
     return [m for m in wanted if f"{m}_mean" in agg.columns]
 
 
+def cell_text(row: pd.Series, metric: str, factor: float = 1.0) -> str:
+    """One cell: 'mean ± sd', with the points left out of it and a degenerate optimum labelled.
+
+    Every point excluded: '— (2 of 2 numerical_error)'; some: 'mean ± sd (1 of 3 inaccurate
+    excluded)'; every inferred force zero: 'mean (f ≡ 0)'."""
+    mean, sd = row.get(f"{metric}_mean", np.nan), row.get(f"{metric}_sd", np.nan)
+    excluded = row.get("excluded", "")
+    excluded = excluded if isinstance(excluded, str) else ""
+    if int(row.get("n_replicates", 1)) == 0:
+        return f"— ({excluded})" if excluded else "—"
+    text = fmt(mean * factor, sd * factor if sd is not None else None)
+    zeroed = row.get("zeroed_fraction_mean", np.nan)
+    if isinstance(zeroed, float) and zeroed >= DEGENERATE_ZEROED:
+        text += " (f ≡ 0)"
+    if excluded:
+        text += f" ({excluded} excluded)"
+    return text
+
+
 def aggregate_markdown(agg: pd.DataFrame, scenario: Scenario) -> str:
     groups = [c for c in [*scenario.axes, "dataset"] if c in agg.columns]
     metrics = shown_metrics(scenario, agg)
-    rows = [[_cell(r[g]) for g in groups] + [fmt(r[f"{m}_mean"], r[f"{m}_sd"]) for m in metrics]
+    rows = [[_cell(r[g]) for g in groups] + [cell_text(r, m) for m in metrics]
             + [int(r["n_replicates"])] for _, r in agg.iterrows()]
     return markdown_table(groups + metrics + ["n"], rows)
 
 
+def percent(metric: str) -> bool:
+    """Whether the paper-style tables show this metric in percent (a fraction otherwise)."""
+    return metric.startswith(PERCENT_PREFIXES)
+
+
+def metric_heading(metric: str) -> str:
+    if percent(metric):
+        return f"{metric} (%)"
+    return metric.replace("_deg", " (deg)") if metric.endswith("_deg") else metric
+
+
 def pivot_markdown(agg: pd.DataFrame, scenario: Scenario) -> str | None:
-    """The paper-style table: ``outputs.table = {rows = [...], columns = [...], metrics = [...]}``."""
+    """The paper-style table: ``outputs.table = {rows = [...], columns = [...], metrics = [...]}``.
+
+    ``layout = "per_metric"``: one table per metric, rows x columns, fractions in percent and
+    angles in degrees as in the paper, with the published value beside each regenerated one
+    when ``published`` names a table of harness/reference/published_values.toml."""
     spec = scenario.outputs.get("table")
     if not spec or agg.empty:
         return None
     rows_by, cols_by = list(spec.get("rows", [])), list(spec.get("columns", []))
     metrics = [m for m in spec.get("metrics", shown_metrics(scenario, agg)) if f"{m}_mean" in agg.columns]
+    if spec.get("layout") == "per_metric":
+        return _per_metric_markdown(agg, scenario, rows_by, cols_by, metrics)
     col_keys = list(dict.fromkeys(tuple(r[c] for c in cols_by) for _, r in agg.iterrows())) if cols_by else [()]
     row_keys = list(dict.fromkeys(tuple(r[c] for c in rows_by) for _, r in agg.iterrows()))
     header = rows_by + ["metric"] + [" / ".join(_cell(v) for v in ck) or "value" for ck in col_keys]
@@ -142,13 +215,46 @@ def pivot_markdown(agg: pd.DataFrame, scenario: Scenario) -> str | None:
             for ck in col_keys:
                 csel = np.logical_and.reduce([sub[c] == v for c, v in zip(cols_by, ck)]) if cols_by else np.ones(len(sub), bool)
                 cell = sub[csel]
-                cells.append(fmt(cell[f"{m}_mean"].iloc[0], cell[f"{m}_sd"].iloc[0]) if len(cell) else "—")
+                cells.append(cell_text(cell.iloc[0], m) if len(cell) else "—")
             out.append([_cell(v) for v in rk] + [m] + cells)
     return markdown_table(header, out)
 
 
 def _cell(v: Any) -> str:
     return f"{v:g}" if isinstance(v, float) else str(v)
+
+
+def _keys(agg: pd.DataFrame, by: list[str]) -> list[tuple]:
+    return list(dict.fromkeys(tuple(r[c] for c in by) for _, r in agg.iterrows())) if by else [()]
+
+
+def _per_metric_markdown(agg: pd.DataFrame, scenario: Scenario, rows_by: list[str], cols_by: list[str],
+                         metrics: list[str]) -> str:
+    from .published import pivot_published
+
+    published = pivot_published(scenario)
+    row_keys, col_keys = _keys(agg, rows_by), _keys(agg, cols_by)
+    index = {(tuple(r[c] for c in rows_by), tuple(r[c] for c in cols_by)): r for _, r in agg.iterrows()}
+    parts = []
+    for m in metrics:
+        factor = 100.0 if percent(m) else 1.0
+        header, beside = list(rows_by), any(k[2] == m for k in published)
+        for ck in col_keys:
+            name = " / ".join(_cell(v) for v in ck) or "value"
+            header += [name, "paper"] if beside else [name]
+        lines = []
+        for rk in row_keys:
+            cells = [_cell(v) for v in rk]
+            for ck in col_keys:
+                r = index.get((rk, ck))
+                cells.append(cell_text(r, m, factor) if r is not None else "—")
+                if beside:
+                    value = published.get((rk, ck, m))
+                    cells.append(f"{value:g}" if value is not None else "")
+            lines.append(cells)
+        parts += [f"**{metric_heading(m)}**" + (" — regenerated (mean ± sd over replicates) and the "
+                                                 "paper's value" if beside else ""), "", markdown_table(header, lines)]
+    return "\n".join(parts)
 
 
 def contact_arrays(records: list[PointRecord]) -> list[tuple[PointRecord, dict[str, np.ndarray]]]:
@@ -240,7 +346,10 @@ def write_outputs(scenario: Scenario, records: list[PointRecord], summary: RunSu
     pivot = pivot_markdown(agg, scenario)
     if pivot:
         (out_dir / "table.md").write_text(pivot)
-    extras = plot_scenario(scenario, tidy, agg, records, out_dir) if not agg.empty else {}
+    # means and fits take the optimal points only (the plots and fits see no other)
+    in_means = [r for r in records if r.ok and r.outcome.get("status") in OPTIMAL]
+    used = tidy[included(tidy)] if not tidy.empty else tidy
+    extras = plot_scenario(scenario, used, agg, in_means, out_dir) if not used.empty else {}
     checks = evaluate_checks(agg, scenario) if not agg.empty else []
     (out_dir / "checks.json").write_text(json.dumps(checks, indent=2, default=str) + "\n")
     failed = [r for r in records if not r.ok]
@@ -248,6 +357,9 @@ def write_outputs(scenario: Scenario, records: list[PointRecord], summary: RunSu
         "scenario": scenario.name, "title": scenario.title, "paper_ref": scenario.paper_ref,
         "scenario_file": str(scenario.path.name), "config": scenario.raw,
         "n_points": len(records), "n_failed": len(failed),
+        "n_not_optimal": int((~included(tidy)).sum()) - len(failed) if not tidy.empty else 0,
+        "not_optimal": [{"point": r.point.describe(), "status": r.outcome.get("status")}
+                        for r in records if r.ok and r.outcome.get("status") not in OPTIMAL],
         "solver_status_counts": tidy["status"].value_counts().to_dict(),
         "failures": [{"point": r.point.describe(), "error": r.outcome.get("error")} for r in failed],
         "seeds": {"seed": scenario.seed, "replicates": scenario.replicates,
