@@ -126,13 +126,18 @@ def load_regression(prefer: str = "auto") -> RegressionFit | None:
                 t = t[t["ok"]] if "ok" in t else t
                 col = t[reg.get("A_column", "A")]
                 reg["A_min"], reg["A_max"] = float(col.min()), float(col.max())
-            return RegressionFit.from_fit(reg, str(FIG17_PROVENANCE), str(tidy))
+            return RegressionFit.from_fit(reg, _rel(FIG17_PROVENANCE), _rel(tidy))
         except (KeyError, ValueError, OSError, UserError, json.JSONDecodeError) as err:
             log.warning("%s: no usable regression (%s); trying the cached own fit", FIG17_PROVENANCE, err)
     if prefer in ("auto", "own") and OWN_FIT.is_file():
         d = json.loads(OWN_FIT.read_text())
         return RegressionFit(**{k: d[k] for k in RegressionFit.__dataclass_fields__ if k in d})
     return None
+
+
+def _rel(path: Path) -> str:
+    """``path`` relative to the repository when inside it (portable provenance), else absolute."""
+    return str(path.relative_to(REPO)) if path.is_relative_to(REPO) else str(path)
 
 
 def fit_points(fit: RegressionFit) -> pd.DataFrame | None:
@@ -186,10 +191,7 @@ def regression_points(paths: Sequence[Path], settings=None, seed: int = FIT_SEED
 
 def write_own_fit(points: pd.DataFrame, fit_path: Path = OWN_FIT, points_path: Path = OWN_POINTS) -> RegressionFit:
     """Fit on A_true over the successful points, write the points (CSV) and the fit (JSON)."""
-    def rel(path: Path) -> str:
-        return str(path.relative_to(REPO)) if path.is_relative_to(REPO) else str(path)
-
-    fit = fit_from_points(points[points["ok"]], rel(fit_path), points_path=rel(points_path))
+    fit = fit_from_points(points[points["ok"]], _rel(fit_path), points_path=_rel(points_path))
     fit_path.parent.mkdir(parents=True, exist_ok=True)
     points.to_csv(points_path, index=False)
     fit_path.write_text(json.dumps({**fit.to_dict(), "seed": FIT_SEED, "replicates": FIT_REPLICATES,
