@@ -625,8 +625,9 @@ def cause(row: pd.Series, results: Path) -> str:
         return (f"every column with both S and C differs and every other agrees: the paper's S x C interaction. "
                 f"No reading of what a missing contact costs (balance rows, stresses, order, averaging; "
                 f"study_table09_readings) moves N+S1+C from {100 * spec:.1f} % beyond "
-                f"{100 * others.min():.1f}-{100 * others.max():.1f} %; the paper's 82 % is the size of stresses "
-                f"attached to the wrong particles (shuffled: {100 * shuffled:.1f} %)" if spec is not None and
+                f"{100 * others.min():.1f}-{100 * others.max():.1f} %; only corrupting the stresses themselves comes "
+                f"near the paper's size (stresses shuffled among the particles: {100 * shuffled:.1f} %); "
+                "cause not found" if spec is not None and
                 shuffled is not None and len(others) else "readings incomplete")
     if t in ("Table VII", "Table VIII") and r.startswith("m1") and c == "C":
         return ("with one contact missing only f = 0 satisfies K_eq f = 0 exactly (our cell: every force 0); "
@@ -722,8 +723,9 @@ def differences_markdown(results: Path, frame: pd.DataFrame, published: dict[str
                     "particles' stresses, also their balance rows, stresses from the kept contacts only, virtual "
                     "contacts before the deletion, f_e over the deleted contacts too) comes near the paper's "
                     "82 %" + (f": N+S1+C stays at {100 * spec[0]:.0f} % under the spec's reading" if spec else "") +
-                    ". Only corrupting the stresses themselves (shuffled among the particles) reaches that size. "
-                    "The spec's reading is kept; the paper's S+C cells are listed as differences with this cause.", ""]
+                    ". Only corrupting the stresses themselves (shuffled among the particles, last row) comes near that "
+                    "size. The spec's reading is kept; the paper's S+C cells stay listed as differences whose cause "
+                    "these experiments did not find.", ""]
         else:
             out += ["*`study_table09_readings` not run yet (`harness run study_table09_readings`).*", ""]
     # Eqs. 28-29
