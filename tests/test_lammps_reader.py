@@ -67,6 +67,9 @@ def test_dataset_follows_the_sign_conventions(ds):
                     * ds.contact_normal[wall], axis=1)
     assert np.abs(offset).max() < 1e-12
     assert ds.meta["materials"]["friction_pp"] == 0.4 and ds.meta["provenance"]["engine"] == "LAMMPS"
+    # the sidecar's pressure is the mean normal wall stress of these forces (walls 4 mm square)
+    wall_stress = np.sum(ds.force_n[wall] * ds.contact_normal[wall]) / (6 * 4e-3**2)
+    assert wall_stress == pytest.approx(ds.meta["loading"]["pressure_pa"], rel=1e-6)
 
 
 def _torques(ds: Dataset) -> np.ndarray:
