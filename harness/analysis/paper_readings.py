@@ -11,6 +11,8 @@ key of the point's inference settings) so a study scenario can set them side by 
   moment balance rows (which its remaining contacts can no longer satisfy);
 - ``C_stresses_from_kept``: the measured stresses are those the kept contacts transmit
   (the deleted contacts' share taken out before the noise), so b and K_st agree;
+- ``S_drops_balance_rows``: a particle without a stress also loses its force and moment
+  balance rows (a missing stress costs all 12 rows, not 6);
 - ``V_before_C``: virtual contacts are added before contacts are deleted (so deletions
   can hit virtual contacts and the fraction counts them);
 - ``f_e_counts_deleted``: spec inference, but f_e and theta_e also average over the
@@ -42,7 +44,8 @@ from ..scenarios.spec import Point
 
 log = logging.getLogger(__name__)
 
-READINGS = ("spec", "C_withholds_stresses", "C_drops_balance_rows", "C_stresses_from_kept", "V_before_C",
+READINGS = ("spec", "C_withholds_stresses", "C_drops_balance_rows", "C_stresses_from_kept", "S_drops_balance_rows",
+            "V_before_C",
             "f_e_counts_deleted", "stresses_shuffled")
 
 
@@ -124,6 +127,8 @@ def evaluate_reading(point: Point) -> PointResult:
         measured = measured.replace(stress_pa=measured.stress_pa - share)
     elif reading == "C_drops_balance_rows":
         drop = touched
+    elif reading == "S_drops_balance_rows":
+        drop = np.flatnonzero(np.isnan(measured.stress_pa).any(axis=1))
     elif reading == "stresses_shuffled":
         stress = measured.stress_pa.copy()
         have = np.flatnonzero(~np.isnan(stress).any(axis=1))

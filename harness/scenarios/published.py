@@ -484,22 +484,30 @@ def fit_readings(results: Path) -> list[dict[str, Any]]:
 
     The readings: every point on A from the exact stresses (the harness's fit); only A <= 10
     (the range the paper calls a very good fit) and A <= 1; A from the noisy stresses; A on the
-    mean pressure |<tr sigma>/3| instead of the trace."""
+    mean pressure |<tr sigma>/3| instead of the trace; relative instead of absolute residuals
+    (a least-squares fit of log f_e). theta_e's form is refitted on the same points."""
     pts = regression_points(results)
     if pts is None or pts.empty:
         return []
     fe, th = pts["f_e"].to_numpy(float), pts["theta_e_deg"].to_numpy(float)
     A_true = pts["A_true"].to_numpy(float)
-    readings = [("all points, A from the exact stresses (harness)", A_true, np.ones(len(pts), bool)),
-                ("A <= 10 only", A_true, A_true <= 10),
-                ("A <= 1 only", A_true, A_true <= 1),
-                ("A from the noisy stresses, all points", pts["A"].to_numpy(float), np.ones(len(pts), bool)),
-                ("A on the mean pressure |<tr sigma>| / 3, A <= 10", 3 * A_true, 3 * A_true <= 10)]
+    every = np.ones(len(pts), bool)
+    readings = [("all points, A from the exact stresses (harness)", A_true, every, "abs"),
+                ("A <= 10 only", A_true, A_true <= 10, "abs"),
+                ("A <= 1 only", A_true, A_true <= 1, "abs"),
+                ("A from the noisy stresses, all points", pts["A"].to_numpy(float), every, "abs"),
+                ("A on the mean pressure |<tr sigma>| / 3, A <= 10", 3 * A_true, 3 * A_true <= 10, "abs"),
+                ("relative residuals (least squares on log f_e), all points", A_true, every, "log"),
+                ("relative residuals, A <= 10", A_true, A_true <= 10, "log")]
     out = []
-    for label, A, sel in readings:
+    for label, A, sel, residual in readings:
         if sel.sum() < 4:
             continue
-        a, a_se = through_origin_slope(A[sel], fe[sel])
+        if residual == "log":  # log f_e = log a + log A: a is the geometric mean of f_e / A
+            r = np.log(fe[sel] / A[sel])
+            a, a_se = float(np.exp(r.mean())), float(np.exp(r.mean()) * r.std(ddof=1) / np.sqrt(len(r)))
+        else:
+            a, a_se = through_origin_slope(A[sel], fe[sel])
         fit = theta_fit(A[sel], th[sel]) or {}
         out.append({"reading": label, "n_points": int(sel.sum()), "A_range": (float(A[sel].min()), float(A[sel].max())),
                     "a": a, "a_sd": a_se, **fit})
@@ -532,7 +540,7 @@ def fit_readings_markdown(results: Path, published: dict[str, Any]) -> list[str]
     lines.append(f"| paper | | | {a_pub:g} | " + " | ".join(f"{x.published:g}" for x in reg[1:]) + " |")
     out = lines + [""]
     # the paper's own noise cells against its Eq. 28, at the A of our 0.1 MPa packings
-    checks = []
+    checks, needed = [], []
     for geo, table in (("uniaxial", "table_VII"), ("triaxial", "table_VIII")):
         A = _state_value(results, "fig17", "A_true", {"geometry": geo, "E": 1, "P": 0.1})
         tab = published.get(table, {})
@@ -543,11 +551,14 @@ def fit_readings_markdown(results: Path, published: dict[str, Any]) -> list[str]
                       f"f_e = {100 * a_pub * A:.1f} % ({100 * a_pub * 3 * A:.1f} %), the paper's own "
                       f"{PAPER_TABLES[table]} (N, method 3, j = 2) reports {100 * f_pub:.1f} %, which needs "
                       f"a = {f_pub / A:.2f} ({f_pub / (3 * A):.2f})")
+        needed.append(f_pub / A)
     if checks:
-        out += ["Eq. 28 against the paper's own noise-only cells: " + "; ".join(checks) + ". Under either reading "
-                "of A, Eq. 28 and the paper's Tables VII-VIII disagree with each other by more than our fit and "
-                "the paper's do; and a depends on the range fitted (f_e grows more slowly than A), so the linear "
-                "form itself is a range-dependent summary.", ""]
+        ours = rows[0]["a"]
+        out += ["Eq. 28 against the paper's own noise-only cells: " + "; ".join(checks) + ". The paper's own "
+                f"tables need an a {min(needed) / a_pub:.1f}-{max(needed) / a_pub:.1f} times its Eq. 28 (on the "
+                f"trace); our fit over every point is {ours / a_pub:.1f} times it. The slope also depends on the "
+                f"range fitted ({rows[0]['a']:.2f} to {max(r['a'] for r in rows if 'relative' not in r['reading']):.2f} "
+                "above): f_e grows more slowly than A, so the linear form is a range-dependent summary.", ""]
     return out
 
 

@@ -17,7 +17,10 @@ from .spec import Scenario, find_scenarios
 #: metric -> meaning and averaging set (spec section 7)
 METRICS: dict[str, str] = {
     "f_e": "mean over contacts of | |f_a| - |f_GT,a| |, divided by <|f_GT|> (difference of magnitudes)",
-    "theta_e_deg": "mean over contacts of the angle between f_a and f_GT,a, degrees (contacts with |f_GT| < 1e-6 <|f_GT|> have no direction and are left out)",
+    "theta_e_deg": "mean over contacts of the angle between f_a and f_GT,a, degrees, over the contacts where both "
+                   "forces have a direction (|f_GT| > 1e-6 <|f_GT|> and |f_a| > 1e-4 <|f_GT|>)",
+    "zeroed_fraction": "fraction of the contacts with a true force whose inferred force is below 1e-4 <|f_GT|> "
+                       "(left out of theta_e, kept in f_e)",
     "f_n_e": "mean over contacts of |f_n,a - f_n,GT,a|, divided by <|f_GT|>",
     "f_e_strong": "f_e over the contacts with |f_GT| > <|f_GT|>",
     "theta_e_strong_deg": "theta_e over the contacts with |f_GT| > <|f_GT|>",
