@@ -23,9 +23,7 @@ def dataset_info(ds: Dataset) -> dict:
     ops = build_operators(ds)
     loading = ds.meta.get("loading", {})
     return {
-        "name": ds.meta.get("name") or _derived_name(ds.meta),
-        "name_source": "dataset.json" if ds.meta.get("name") else
-                       "derived from geometry, E and P (the dataset has no name: a `harness dem run` stage)",
+        "name": ds.meta.get("name"),
         "n_particles": ds.n_particles,
         "n_contacts": ds.n_contacts,
         "n_wall_contacts": int(ds.is_wall_contact.sum()),
@@ -45,14 +43,6 @@ def dataset_info(ds: Dataset) -> dict:
         "n_unknowns_definition": "3 N_c force components (harness infer reduces a frictionless contact to its "
                                  "normal force, so it reports fewer)",
     }
-
-
-def _derived_name(meta: dict) -> str | None:
-    """``<geometry>_E<E>GPa_P<P>MPa`` for a dataset saved without a name (a `harness dem run` stage)."""
-    loading, materials = meta.get("loading", {}), meta.get("materials", {})
-    if not {"geometry", "pressure_pa"} <= set(loading) or "youngs_modulus_pa" not in materials:
-        return None
-    return f"{loading['geometry']}_E{materials['youngs_modulus_pa'] / 1e9:g}GPa_P{loading['pressure_pa'] / 1e6:g}MPa"
 
 
 def shipped_datasets(root: Path = SHIPPED) -> list[dict]:
@@ -115,6 +105,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     build.add_argument("--cache", type=Path, default=None,
                        help="LIGGGHTS run cache (default: $HARNESS_DEM_CACHE or ./runs)")
     build.add_argument("--rebuild", action="store_true", help="re-run runs whose datasets are already there")
+    build.add_argument("--executor", choices=("process", "serial", "dask"), default="process",
+                       help="how runs are spread (the scenario runner's executors; dask: --scheduler or a local "
+                            "cluster of --jobs workers)")
+    build.add_argument("--scheduler", metavar="ADDRESS", help="dask scheduler, e.g. tcp://HOST:8786 (workers must "
+                       "see --out and --cache)")
+    build.add_argument("--np", type=int, default=1, dest="n_procs", help="MPI ranks of each LIGGGHTS run")
     build.set_defaults(func=_build)
     ds.set_defaults(func=lambda args: ds.print_help() or 2)
 
@@ -158,7 +154,8 @@ def _build(args: argparse.Namespace) -> int:
     from .dem.runner import DEFAULT_CACHE
 
     results = build_datasets(args.out, cache_dir=args.cache or DEFAULT_CACHE, jobs=args.jobs, only=args.only,
-                             rebuild=args.rebuild)
+                             rebuild=args.rebuild, executor=args.executor, scheduler=args.scheduler,
+                             n_procs=args.n_procs)
     failed = {k: v for k, v in results.items() if v and v[0].startswith("FAILED")}
     if not results:
         print(f"nothing to build: every matching run is already in {args.out} (--rebuild re-runs them)")

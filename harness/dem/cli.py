@@ -19,17 +19,20 @@ def register(sub: argparse._SubParsersAction) -> None:
         "the dumps (relax longer, then retry with another seed when it is not met) and cache the accepted "
         "datasets under a key hashed from the config, the templates and the LIGGGHTS version.")
     run.add_argument("--config", type=Path, help="TOML file of DemConfig fields (a [dem] table or top level)")
-    run.add_argument("--geometry", choices=GEOMETRIES)
+    run.add_argument("--geometry", choices=GEOMETRIES,
+                     help="uniaxial (one servo wall) or triaxial (three); default: the config's (uniaxial)")
     run.add_argument("--pressure", type=float, nargs="+", metavar="PA", help="target pressure(s), Pa, in stages")
-    run.add_argument("--n-particles", type=int)
-    run.add_argument("--youngs-modulus", type=float, metavar="PA")
+    run.add_argument("--n-particles", type=int, metavar="N", help="number of spheres (default 591, the paper's)")
+    run.add_argument("--youngs-modulus", type=float, metavar="PA", help="Young's modulus E, Pa (default 1e9)")
     run.add_argument("--size-ratio", type=float, help="bidisperse radius ratio (1 = monodisperse)")
-    run.add_argument("--box-edge", type=float, metavar="M")
-    run.add_argument("--seed", type=int)
+    run.add_argument("--box-edge", type=float, metavar="M", help="edge of the initial cubic box, m (default 0.01)")
+    run.add_argument("--seed", type=int, help="seed of the particle insertion (a retry adds 1)")
     run.add_argument("--np", type=int, default=1, dest="n_procs", help="MPI ranks (mpirun -np N)")
     run.add_argument("--timeout", type=float, default=3600.0, metavar="S", help="per LIGGGHTS attempt")
     run.add_argument("--attempts", type=int, default=3, help="relax-longer and reseeded retries in all")
-    run.add_argument("--cache", type=Path, default=None, help="cache folder (default ./runs)")
+    run.add_argument("--cache", type=Path, default=None,
+                     help="run cache folder: a run lands in <cache>/<key>/, its datasets in stage<k>/ "
+                     "(default: $HARNESS_DEM_CACHE or ./runs)")
     run.add_argument("--save", type=Path, nargs="*", metavar="DIR",
                      help="also copy each stage's dataset to these folders (one per pressure)")
     run.add_argument("--json", action="store_true", help="print a JSON summary")
@@ -60,7 +63,9 @@ def _run(args: argparse.Namespace) -> int:
             ds.replace(meta={**ds.meta, "name": path.name}).save(path)
     summary = {
         "folder": str(result.folder), "cached": result.cached, "attempts": len(result.attempts),
-        "stages": [{"pressure_pa": ds.meta["loading"]["pressure_pa"], "n_particles": ds.n_particles,
+        "stages": [{"pressure_pa": ds.meta["loading"]["pressure_pa"],
+                    "dataset": str(result.folder / f"stage{ds.meta['loading']['stage']}"),
+                    "n_particles": ds.n_particles,
                     "n_contacts": ds.n_contacts, **{k: ds.meta["equilibrium"][k] for k in
                                                     ("equilibrium_residual", "max_force_residual", "n_rattlers")}}
                    for ds in result.datasets],
@@ -71,6 +76,10 @@ def _run(args: argparse.Namespace) -> int:
         state = "cached" if result.cached else f"accepted after {len(result.attempts)} attempt(s)"
         print(f"{cfg.geometry} run {state}: {result.folder}")
         for st in summary["stages"]:
-            print(f"  {st['pressure_pa']:.3g} Pa: {st['n_particles']} particles, {st['n_contacts']} contacts, "
+            print(f"  {st['pressure_pa']:.3g} Pa: {st['dataset']}\n"
+                  f"    {st['n_particles']} particles, {st['n_contacts']} contacts, "
                   f"|K_eq f|/|K_st f| = {st['equilibrium_residual']:.2e}, rattlers {st['n_rattlers']}")
+        for s, why in sorted(result.missing.items()):
+            print(f"  stage {s} left out: {why}")
+        print("each stage folder is a dataset: harness dataset info FOLDER, harness infer FOLDER")
     return 0
