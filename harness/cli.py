@@ -22,6 +22,7 @@ COMMAND_MODULES = (
     "harness.inference.cli",
     "harness.scenarios.cli",
     "harness.measured.cli",
+    "harness.bench.cli",
     "harness.regenerate",
 )
 

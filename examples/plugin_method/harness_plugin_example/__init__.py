@@ -1,0 +1,1 @@
+"""Example inference methods for the granular force-inference harness (see README.md)."""

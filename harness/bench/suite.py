@@ -1,0 +1,144 @@
+"""Benchmark suites: TOML files in ``scenarios/suites/`` (datasets x error sources x
+replicates), expanded for each method into scenario points.
+
+A suite file::
+
+    title = "smoke"
+    version = 1                      # bump when the suite's content changes
+    seed = 2022
+    replicates = 2
+    datasets = ["uniaxial_E1GPa_P0.1MPa"]
+    reference = "method3"            # speed is reported as a ratio to this method, same run
+    [[errors]]
+    label = "N"                      # an error source: a perturbation chain
+    chain = [{ step = "stress_noise", scale = 1.0 }]
+
+A method is named as registered ("method3", a plugin's name, "file.py:function") with
+optional settings in parentheses: ``method3(lam=100, tol=1e-4)``.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from ..errors import UserError
+from ..toml_files import read_toml
+from ..scenarios.spec import Point, Scenario, ScenarioError, parse_scenario
+
+SUITES = Path(__file__).resolve().parents[2] / "scenarios" / "suites"
+_KEYS = {"title", "version", "description", "seed", "replicates", "datasets", "reference", "errors", "plugins"}
+_METHOD = re.compile(r"^\s*(?P<name>[^()]+?)\s*(?:\((?P<args>.*)\))?\s*$")
+
+
+@dataclass(frozen=True)
+class MethodSpec:
+    """A method as given on the command line: its registered name and settings."""
+
+    label: str
+    name: str
+    settings: dict[str, Any] = field(default_factory=dict)
+
+
+def parse_method(text: str) -> MethodSpec:
+    """'method3' or 'method3(lam=100, tol=1e-4)' -> MethodSpec (values parsed as JSON, else text)."""
+    m = _METHOD.match(text)
+    if not m or not m.group("name"):
+        raise UserError(f"--method {text!r}: give NAME or NAME(key=value, ...)")
+    settings: dict[str, Any] = {}
+    for part in filter(None, (p.strip() for p in (m.group("args") or "").split(","))):
+        key, eq, value = part.partition("=")
+        if not eq or not key.strip():
+            raise UserError(f"--method {text!r}: settings are key=value, not {part!r}")
+        try:
+            settings[key.strip()] = json.loads(value.strip())
+        except ValueError:
+            settings[key.strip()] = value.strip()
+    return MethodSpec(text.strip(), m.group("name"), settings)
+
+
+@dataclass(frozen=True)
+class Suite:
+    name: str
+    path: Path
+    title: str
+    version: int
+    description: str
+    seed: int
+    replicates: int
+    datasets: list[str]
+    reference: str
+    errors: list[dict[str, Any]]
+    plugins: list[str]
+
+
+def find_suite(name_or_path: str) -> Path:
+    """A suite file from a path or a name in scenarios/suites/."""
+    p = Path(name_or_path)
+    if p.is_file():
+        return p
+    if (SUITES / f"{name_or_path}.toml").is_file():
+        return SUITES / f"{name_or_path}.toml"
+    known = sorted(q.stem for q in SUITES.glob("*.toml"))
+    raise UserError(f"unknown suite {name_or_path!r}; suites: {', '.join(known)} (or a path to a suite file)")
+
+
+def load_suite(name_or_path: str) -> Suite:
+    path = find_suite(name_or_path)
+    raw = read_toml(path, "suite file", ScenarioError)
+    unknown = set(raw) - _KEYS
+    if unknown:
+        raise ScenarioError(f"{path}: unknown key(s) {', '.join(sorted(unknown))}; known: {', '.join(sorted(_KEYS))}")
+    for key in ("title", "version", "datasets", "errors"):
+        if key not in raw:
+            raise ScenarioError(f"{path}: missing key {key!r}")
+    if not raw["datasets"] or not raw["errors"]:
+        raise ScenarioError(f"{path}: datasets and errors must be non-empty")
+    for k, e in enumerate(raw["errors"]):
+        if "label" not in e or "chain" not in e:
+            raise ScenarioError(f"{path}: errors entry {k + 1} needs a 'label' and a 'chain'")
+    return Suite(path.stem, path, raw["title"], int(raw["version"]), raw.get("description", "").strip(),
+                 int(raw.get("seed", 0)), int(raw.get("replicates", 1)), _datasets(raw["datasets"], path),
+                 raw.get("reference", "method3"), list(raw["errors"]), list(raw.get("plugins", [])))
+
+
+def _datasets(patterns: list[str], path: Path) -> list[str]:
+    """Dataset names and paths; a pattern with * or ? matches the shipped dataset names."""
+    from fnmatch import fnmatch
+
+    from ..readers import SHIPPED
+
+    shipped = sorted(p.name for p in SHIPPED.iterdir() if (p / "dataset.json").is_file())
+    out: list[str] = []
+    for pat in patterns:
+        if any(c in pat for c in "*?["):
+            hits = [n for n in shipped if fnmatch(n, pat)]
+            if not hits:
+                raise ScenarioError(f"{path}: datasets pattern {pat!r} matches no shipped dataset")
+            out += hits
+        else:
+            out.append(pat)
+    return list(dict.fromkeys(out))
+
+
+def suite_scenario(suite: Suite, methods: list[MethodSpec]) -> Scenario:
+    """The suite crossed with the methods, as one scenario (validated like any scenario file)."""
+    raw = {
+        "title": f"bench {suite.name} v{suite.version}: {suite.title}",
+        "seed": suite.seed, "replicates": suite.replicates, "plugins": suite.plugins,
+        "cases": {
+            "method": [{"label": m.label, "inference": {"method": m.name, **m.settings}} for m in methods],
+            "error": [{"label": e["label"], "chain": e["chain"]} for e in suite.errors],
+            "dataset_name": [{"label": d, "dataset": d} for d in suite.datasets],
+        },
+    }
+    return parse_scenario(raw, suite.path.with_name(f"bench_{suite.name}.toml"))
+
+
+def points(scenario: Scenario) -> list[Point]:
+    from ..scenarios.spec import expand
+
+    return expand(scenario)

@@ -1,0 +1,115 @@
+"""harness bench and harness methods: plugins from outside, the scorecard, regression mode."""
+
+from __future__ import annotations
+
+import importlib.metadata
+import json
+import textwrap
+from pathlib import Path
+
+import pytest
+
+from harness import registry
+from harness.cli import main
+from harness.dem.assemble import assemble_stage
+from harness.dem.config import DemConfig
+
+from .datafiles import SMALL_CONFIG, SMALL_STAGE, SMALL_WALL_POSITIONS
+
+REPO = Path(__file__).resolve().parents[1]
+PLUGIN = REPO / "examples" / "plugin_method" / "harness_plugin_example" / "methods.py"
+LSQ = f"{PLUGIN}:unconstrained_lsq"
+
+
+@pytest.fixture(scope="module")
+def suite(tmp_path_factory) -> Path:
+    root = tmp_path_factory.mktemp("bench")
+    ds = assemble_stage(SMALL_STAGE, DemConfig(**SMALL_CONFIG), SMALL_WALL_POSITIONS,
+                        {"name": "small", "loading": {"geometry": "uniaxial", "pressure_pa": 1e5},
+                         "materials": {"youngs_modulus_pa": 1e9, "friction_pp": 0.4}})
+    folder = ds.save(root / "small")
+    path = root / "tiny.toml"
+    path.write_text(textwrap.dedent(f"""
+        title = "tiny"
+        version = 1
+        seed = 3
+        replicates = 3
+        datasets = ["{folder}"]
+        reference = "method3"
+        [[errors]]
+        label = "exact"
+        chain = []
+        [[errors]]
+        label = "N"
+        chain = [{{ step = "stress_noise", scale = 1.0 }}]
+        [[errors]]
+        label = "C"
+        chain = [{{ step = "missing_contacts", n_c = 0.05 }}]
+        """))
+    return path
+
+
+def bench(tmp_path, suite, *args) -> tuple[int, dict]:
+    out = tmp_path / "out"
+    code = main(["bench", "--suite", str(suite), "--executor", "serial", "--no-progress", "--cache-dir",
+                 str(tmp_path / "cache"), "--out", str(out), *args])
+    return code, json.loads((out / "scorecard.json").read_text())
+
+
+def test_a_plugin_method_is_scored_against_method3(tmp_path, suite):
+    code, card = bench(tmp_path, suite, "--method", "method3", "--method", LSQ)
+    assert code == 0
+    m3, lsq = card["cells"]["method3"], card["cells"][LSQ]
+    assert m3["exact"]["f_e"] < 1e-6 and lsq["exact"]["f_e"] < 1e-6  # both exact on exact inputs
+    # under stress noise the cones matter: the unconstrained inversion is far worse
+    assert lsq["N"]["f_e"] > 1.5 * m3["N"]["f_e"] and lsq["N"]["theta_e_deg"] > 2 * m3["N"]["theta_e_deg"]
+    assert card["methods"][LSQ]["origin"].startswith("file ")
+    assert {"heatmap.png", "error_vs_time.png", "scorecard.md", "scorecard.csv"} <= {
+        p.name for p in (tmp_path / "out").iterdir()}
+
+
+def test_regression_mode_flags_a_worse_setting_and_passes_an_unchanged_one(tmp_path, suite, capsys):
+    base = tmp_path / "baseline.json"
+    assert bench(tmp_path, suite, "--method", "method3", "--save-baseline", str(base))[0] == 0
+    assert bench(tmp_path, suite, "--method", "method3", "--baseline", str(base))[0] == 0
+    assert "0 worse" in capsys.readouterr().err
+    code, _ = bench(tmp_path, suite, "--method", "method3(lam=100)", "--baseline", str(base))
+    err = capsys.readouterr().err
+    assert code == 1, err
+    # a heavy equilibrium weight barely helps under noise but ruins the missing-contact case
+    assert "WORSE  method3(lam=100) / C / f_e:" in err
+
+
+def test_a_broken_plugin_is_named_and_the_suite_goes_on(tmp_path, suite, capsys):
+    bad = tmp_path / "bad.py"
+    bad.write_text(textwrap.dedent("""
+        import numpy as np
+        from harness.methods import MethodResult
+        def wrong_shape(measured, settings):
+            return MethodResult(np.zeros((3, 3)))
+        """))
+    code, card = bench(tmp_path, suite, "--method", f"{bad}:wrong_shape")
+    assert code == 0
+    cell = card["cells"][f"{bad}:wrong_shape"]["N"]
+    assert cell["failed"] == cell["n_points"] == 3
+    assert "returned forces of shape (3, 3)" in " ".join(cell["failures"])
+    assert card["cells"]["method3"]["N"]["failed"] == 0  # the other method's points ran
+    assert main(["bench", "--suite", str(suite), "--method", "no_such_method"]) == 2
+    assert "unknown method 'no_such_method'" in capsys.readouterr().err
+
+
+def test_entry_point_plugins_are_listed(monkeypatch, capsys):
+    eps = [importlib.metadata.EntryPoint("lsq_ep_test", "harness_plugin_example.methods:unconstrained_lsq",
+                                         "harness.methods"),
+           importlib.metadata.EntryPoint("broken_ep_test", "no_such_plugin_module:fn", "harness.methods")]
+    monkeypatch.syspath_prepend(str(PLUGIN.parents[1]))
+    monkeypatch.setattr(registry, "_entry_points", lambda group: eps if group == "harness.methods" else [])
+    fresh = registry.Registry("method", "harness.methods", registry._method_contract, builtins=("harness.methods",))
+    fresh._entries = dict(registry.METHODS._entries)
+    monkeypatch.setattr(registry, "METHODS", fresh)
+    monkeypatch.setitem(registry.ALL, "method", fresh)
+    assert main(["methods", "--json"]) == 0
+    rows = {r["name"]: r for r in json.loads(capsys.readouterr().out)}
+    assert rows["lsq_ep_test"]["imports"] and rows["lsq_ep_test"]["origin"].startswith("entry point")
+    assert not rows["broken_ep_test"]["imports"] and "no_such_plugin_module" in rows["broken_ep_test"]["error"]
+    assert rows["method3"]["origin"] == "built-in" and rows["clarabel"]["kind"] == "solver"
