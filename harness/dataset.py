@@ -16,10 +16,15 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from .atomic import atomic_folder
 from .conventions import WALL
 from .dataset_schema import FORMAT_VERSION, STRESS_COLUMNS, DatasetError, read_dataset
 from .parquet_files import write_parquet
 from .table_checks import positions_in
+
+#: what a dataset folder may hold (Dataset.save replaces only such folders)
+DATASET_FILES = frozenset({"particles.parquet", "contacts.parquet", "walls.parquet", "dataset.json",
+                           "particles.csv", "contacts.csv", "walls.csv", "thermo.csv.gz"})
 
 __all__ = ["Dataset", "DatasetError", "FORMAT_VERSION", "STRESS_COLUMNS", "positions_in"]
 
@@ -101,9 +106,24 @@ class Dataset:
     # ---- on-disk format -------------------------------------------------------------
 
     def save(self, folder: str | Path) -> Path:
-        """Write the dataset to ``folder`` (created) and return it."""
+        """Write the dataset to ``folder`` and return it.
+
+        The files are written into a temporary sibling folder that then replaces ``folder``
+        whole (harness.atomic), so a killed writer leaves the old dataset or the new one.
+        An existing ``folder`` that holds anything but a dataset's files is refused.
+        """
         folder = Path(folder)
-        folder.mkdir(parents=True, exist_ok=True)
+        if folder.is_dir():
+            foreign = sorted(p.name for p in folder.iterdir() if p.name not in DATASET_FILES)
+            if foreign:
+                raise DatasetError(f"{folder}: exists and holds more than a dataset ({', '.join(foreign[:3])}"
+                                   f"{' ...' if len(foreign) > 3 else ''}); not replacing it")
+        with atomic_folder(folder) as tmp:
+            self._write(tmp)
+        return folder
+
+    def _write(self, folder: Path) -> None:
+        """Write the four files of the on-disk format into ``folder`` (which exists)."""
         particles = pd.DataFrame(
             {"id": self.particle_id, "x": self.centre_m[:, 0], "y": self.centre_m[:, 1],
              "z": self.centre_m[:, 2], "radius": self.radius_m, "volume": self.volume_m3}
@@ -138,7 +158,6 @@ class Dataset:
         counts = {"particles": self.n_particles, "contacts": self.n_contacts, "walls": len(self.wall_name)}
         meta = {"format_version": FORMAT_VERSION, **self.meta, "counts": counts}
         (folder / "dataset.json").write_text(json.dumps(meta, indent=2, sort_keys=True) + "\n")
-        return folder
 
     @classmethod
     def load(cls, folder: str | Path) -> "Dataset":

@@ -88,7 +88,7 @@ SCHEMA: dict[str, tuple[Column, ...]] = {
 }
 #: dataset.json keys the reader checks: (dotted key, JSON type, unit, rule, required)
 SIDECAR_KEYS: tuple[tuple[str, str, str, str, bool], ...] = (
-    ("name", "string", "", "non-empty", True),
+    ("name", "string", "", "non-empty; missing or null: the folder's name", False),
     ("materials.youngs_modulus_pa", "number", "Pa", "finite, > 0", True),
     ("materials.friction_pp", "number", "", "finite, >= 0", False),
     ("materials.friction_pw", "number", "", "finite, >= 0", False),
@@ -156,7 +156,8 @@ def read_sidecar(path: Path) -> dict[str, Any]:
                 raise DatasetError(f"{path}: key {key!r} is missing ({kind}{', ' + unit if unit else ''}; {rule})")
             continue
         if kind == "string":
-            ok = isinstance(value, str) and (rule != "non-empty" or value.strip() != "")
+            ok = isinstance(value, str) and (not rule.startswith("non-empty") or value.strip() != "")
+            ok = ok or (key == "name" and value is None)
         elif kind == "integer":
             ok = isinstance(value, int) and not isinstance(value, bool) and value >= 0
             ok = ok and (key != "format_version" or value <= FORMAT_VERSION)
@@ -241,6 +242,8 @@ def read_dataset(folder: str | Path):
     if not sidecar.is_file():
         raise DatasetError(f"{folder}: not a dataset folder ({SIDECAR} is missing)")
     meta = read_sidecar(sidecar)
+    if meta.get("name") is None:
+        meta["name"] = folder.name
     counts = meta.pop("counts", {})  # properties of the files, not of the dataset
     meta.pop("format_version", None)
 

@@ -128,6 +128,16 @@ def _to_csv(folder, table, change=None):
     (folder / f"{table}.csv").write_text(change(text) if change else text)
 
 
+def _uncounted(corrupt):
+    """The corruption applied to a copy whose dataset.json has no counts (so the row-level rule is reached)."""
+    def apply(folder):
+        meta = json.loads((folder / "dataset.json").read_text())
+        meta.pop("counts", None)
+        (folder / "dataset.json").write_text(json.dumps(meta))
+        return corrupt(folder)
+    return apply
+
+
 def _cut_line_101(text: str) -> str:
     """The first 100 rows whole, then row 101 cut after its x (a file cut short mid-line)."""
     lines = text.splitlines(keepends=True)
@@ -160,6 +170,9 @@ def _duplicate_contact(folder):
     def change(f):
         return pd.concat([f, f.iloc[[7]]], ignore_index=True)
     edit(folder, "contacts", change)
+    meta = json.loads((folder / "dataset.json").read_text())
+    meta.get("counts", {}).pop("contacts", None)  # counted as written: the row itself is the mistake
+    (folder / "dataset.json").write_text(json.dumps(meta))
 
 
 P = r"particles\.parquet, row 3 \(particle id \d+\)"
@@ -211,11 +224,11 @@ CASES = [
      r"contacts\.parquet, row 1 \(contact p=\d+, q=-7\): column 'q': -7 is neither a particle id nor -1"),
     ("duplicate contact", _duplicate_contact,
      r"contacts\.parquet, row \d+ \(contact p=\d+, q=-?\d+\): a second contact between the same bodies \(first at row 8\)"),
-    ("empty contacts", lambda f: edit(f, "contacts", lambda c: c.iloc[:0]),
+    ("empty contacts", _uncounted(lambda f: edit(f, "contacts", lambda c: c.iloc[:0])),
      r"contacts\.parquet: no contacts \(the table has no rows\); nothing to infer"),
-    ("empty particles", lambda f: edit(f, "particles", lambda c: c.iloc[:0]),
+    ("empty particles", _uncounted(lambda f: edit(f, "particles", lambda c: c.iloc[:0])),
      r"particles\.parquet: no particles"),
-    ("counts", _meta(counts={"particles": 591, "contacts": 2000, "walls": 6}),
+    ("counts", _meta(counts={"contacts": 2000}),
      r"contacts\.parquet: 1581 rows, but dataset\.json says counts\.contacts = 2000"),
     ("non-integer id", lambda f: edit(f, "particles", lambda p: p.assign(id=p["id"] + 0.5)),
      r"particles\.parquet, row 1: column 'id': 1\.5 is not an integer"),
@@ -226,10 +239,9 @@ CASES = [
      r"contacts\.parquet: unknown column 'virtal' \(did you mean 'virtual'\?\)"),
     ("walls missing", lambda f: (f / "walls.parquet").unlink(),
      r"walls\.parquet is missing \(or empty\), but contacts\.parquet has \d+ wall contacts"),
-    ("truncated csv", lambda f: _to_csv(f, "particles", _cut_line_101),
+    ("truncated csv", _uncounted(lambda f: _to_csv(f, "particles", _cut_line_101)),
      r"particles\.csv, line 102 \(particle id \d+\): column 'y': blank or NaN value"),
-    ("truncated, counted", lambda f: _meta(counts={"particles": 591})(f) or _to_csv(
-        f, "particles", lambda t: "".join(t.splitlines(keepends=True)[:300])),
+    ("truncated, counted", lambda f: _to_csv(f, "particles", lambda t: "".join(t.splitlines(keepends=True)[:300])),
      r"particles\.csv: 299 rows, but dataset\.json says counts\.particles = 591 \(a truncated"),
     ("csv text cell", lambda f: _to_csv(f, "contacts", lambda t: t.replace("0.4", "0.4x", 1)),
      r"contacts\.csv, line \d+ \(contact p=\d+, q=\d+\): column 'mu': '0\.4x' is not a number"),

@@ -142,6 +142,10 @@ class PointCache:
         assert self.folder is not None
         return self.folder / key[:2] / f"{key}.json"
 
+    def lock_path(self, key: str) -> Path | None:
+        """The lock file a process holds while it computes ``key`` (None: no cache, no lock)."""
+        return None if self.folder is None else self.folder / key[:2] / f"{key}.lock"
+
     def get(self, key: str, need_arrays: bool = False) -> dict[str, Any] | None:
         """The stored entry, or None (missing, unreadable, or lacking the per-contact arrays asked for)."""
         if self.folder is None:

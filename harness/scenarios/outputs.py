@@ -334,7 +334,18 @@ def _check_one(s: pd.DataFrame, col: str, exp: dict[str, Any]) -> tuple[bool | N
 
 def write_outputs(scenario: Scenario, records: list[PointRecord], summary: RunSummary | None,
                   out_dir: Path, run_info: dict[str, Any] | None = None) -> dict[str, Any]:
-    """Write every result file of one scenario; return the provenance dict written."""
+    """Write every result file of one scenario into a temporary sibling folder that then
+    replaces ``out_dir`` whole (a killed run leaves the old results or the new ones);
+    return the provenance dict written."""
+    from ..atomic import atomic_folder
+
+    with atomic_folder(out_dir) as tmp:
+        return _write_outputs_into(scenario, records, summary, tmp, run_info)
+
+
+def _write_outputs_into(scenario: Scenario, records: list[PointRecord], summary: RunSummary | None,
+                        out_dir: Path, run_info: dict[str, Any] | None = None) -> dict[str, Any]:
+    """Write every result file of one scenario into ``out_dir``; return the provenance dict written."""
     from ..figures.scenario_plots import plot_scenario
 
     out_dir.mkdir(parents=True, exist_ok=True)

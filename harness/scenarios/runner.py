@@ -4,16 +4,24 @@ Points whose key is cached are served from disk; the others (deduplicated: equal
 are computed once) run on the executor and are stored the moment each one finishes, so
 an interrupted run loses only the points in flight. Failed points are reported, not
 cached, and never stop the sweep.
+
+Several runs may share one cache: a worker computes a point only while it holds the
+point's lock file (``<key>.lock``, see ``harness.atomic.KeyLock``). A point locked by
+another live process is deferred; its run waits for that entry (or for the lock to
+go, the owner having failed or died) instead of computing it twice.
 """
 
 from __future__ import annotations
 
+import json
 import logging
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
+from pathlib import Path
 from typing import Any
 
+from ..atomic import KeyLock
 from .cache import PointCache, decode_array, encode_array, key_material, metrics_code_hash, point_key
 from .evaluate import canonical_settings, run_point
 from .executors import execute
@@ -72,25 +80,102 @@ def run_points(points: Sequence[Point], cache: PointCache, *, executor: str = "p
     if on_plan:
         on_plan(n_cached, len(todo))
     failures: list[PointRecord] = []
-    tasks = [replace(points[i], contact_arrays=k in need_arrays) for k, i in todo.items()]
-    task_keys = list(todo)
-    for j, outcome in execute(run_point, tasks, executor=executor, jobs=jobs, scheduler=scheduler):
-        k = task_keys[j]
-        idx = todo[k]
-        rec = PointRecord(tasks[j], k, materials[idx], outcome, cached=False)
-        if outcome.get("ok"):
-            if tasks[j].evaluator == "inference":
+    tasks = {k: replace(points[i], contact_arrays=k in need_arrays) for k, i in todo.items()}
+
+    def finish(k: str, outcome: dict[str, Any], cached: bool) -> None:
+        rec = PointRecord(tasks[k], k, materials[todo[k]], outcome, cached=cached)
+        if outcome.get("ok") and not cached:
+            if tasks[k].evaluator == "inference":
                 outcome = {**outcome, "metrics_code": metrics_code}
-            cache.put(k, {**outcome, "material": materials[idx]})
-        else:
+            cache.put(k, {**outcome, "material": materials[todo[k]]})
+        elif not outcome.get("ok"):
             failures.append(rec)
-            log.warning("point failed: %s: %s", tasks[j].describe(), outcome.get("error"))
-        outcomes[k] = (outcome, False)
+            log.warning("point failed: %s: %s", tasks[k].describe(), outcome.get("error"))
+        outcomes[k] = (outcome, cached)
         if on_done:
             on_done(rec)
+
+    pending = list(todo)
+    while pending:
+        guarded = [(tasks[k], _str(cache.lock_path(k)), _str(cache.path(k) if cache.folder else None))
+                   for k in pending]
+        deferred = []
+        for j, outcome in execute(_claim_and_run, guarded, executor=executor, jobs=jobs, scheduler=scheduler):
+            k = pending[j]
+            if outcome.get("deferred"):
+                deferred.append(k)
+            elif outcome.get("stored_by_other"):
+                entry = cache.get(k, need_arrays=k in need_arrays)
+                if entry is None:  # unreadable after all: compute it ourselves next round
+                    deferred.append(k)
+                else:
+                    finish(k, entry, True)
+            else:
+                try:
+                    finish(k, outcome, False)
+                finally:
+                    _release(cache.lock_path(k))
+        pending = _wait_for_others(deferred, cache, need_arrays, finish)
     records = [PointRecord(p, k, m, *outcomes[k]) for p, k, m in zip(points, keys, materials)]
-    return RunSummary(records, n_computed=len(todo), n_cached=n_cached, failures=failures,
+    n_shared = sum(1 for k in todo if outcomes[k][1])
+    return RunSummary(records, n_computed=len(todo) - n_shared, n_cached=n_cached + n_shared, failures=failures,
                       wall_s=time.perf_counter() - t0)
+
+
+def _str(path: Path | None) -> str | None:
+    return None if path is None else str(path)
+
+
+def _claim_and_run(task: tuple[Point, str | None, str | None]) -> dict[str, Any]:
+    """Run in a worker: compute the point unless another process holds its lock or stored it meanwhile."""
+    point, lock, entry = task
+    if lock is None:
+        return run_point(point)
+    if _readable(entry, point.contact_arrays):
+        return {"stored_by_other": True}
+    if not KeyLock(lock).acquire():
+        return {"deferred": True}
+    if _readable(entry, point.contact_arrays):  # stored between our two looks
+        _release(Path(lock))
+        return {"stored_by_other": True}
+    return run_point(point)
+
+
+def _readable(entry: str | None, need_arrays: bool) -> bool:
+    """Whether the cache entry file exists, parses and (if asked) has the per-contact arrays."""
+    if entry is None:
+        return False
+    try:
+        data = json.loads(Path(entry).read_text())
+    except (OSError, ValueError):
+        return False
+    return bool(data.get("arrays")) or not need_arrays
+
+
+def _release(lock: Path | None) -> None:
+    if lock is not None:
+        lock.unlink(missing_ok=True)
+
+
+def _wait_for_others(deferred: list[str], cache: PointCache, need_arrays: set[str],
+                     finish: Callable[[str, dict[str, Any], bool], None], poll_s: float = 0.2) -> list[str]:
+    """Wait until each deferred point is stored by its lock's owner (taken as cached) or its lock
+    is gone or stale (returned, to compute here)."""
+    waiting, free = list(deferred), []
+    if waiting:
+        log.info("%d point(s) are being computed by another run; waiting for them", len(waiting))
+    while waiting:
+        for k in list(waiting):
+            entry = cache.get(k, need_arrays=k in need_arrays)
+            if entry is not None:
+                finish(k, entry, True)
+                waiting.remove(k)
+            elif KeyLock(cache.lock_path(k)).free():
+                free.append(k)
+                waiting.remove(k)
+        if waiting:
+            time.sleep(poll_s)
+    return free
 
 
 def _remeasure(point: Point, entry: dict[str, Any], metrics_code: str, cache: PointCache, key: str,
