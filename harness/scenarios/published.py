@@ -696,6 +696,42 @@ def _cell_value(results: Path, scenario: str, labels: dict[str, str], metric: st
     return float(agg[f"{metric}_mean"].iloc[0]), float(agg[f"{metric}_sd"].fillna(0).iloc[0])
 
 
+def _paper_m1(published: dict[str, Any]) -> str:
+    """The paper's method 1 f_e under a unit change (noise) and an origin shift (no error), Table VII."""
+    tab = published.get("table_VII", {})
+    if not {"m1_unit", "m1_origin", "columns"} <= set(tab):
+        return "unit and origin rows"
+    cols = tab["columns"]
+    return (f"Table VII: f_e = {tab['m1_unit'][cols.index('N_f_e')]:g} % under noise in micrometres against "
+            f"{tab['m1_none'][cols.index('N_f_e')]:g} % in metres, {tab['m1_origin'][cols.index('none_f_e')]:g} % "
+            "without any error at the origin shift")
+
+
+def _sc_pattern(published: dict[str, Any]) -> str:
+    """The paper's own S-with-C cells against its S-only ones, over Tables IX-XI (f_e, %)."""
+    sc, s_only = [], []
+    for name in ("table_IX", "table_X", "table_XI"):
+        tab = published.get(name, {})
+        for key, values in tab.items():
+            if key == "columns":
+                continue
+            for col, v in zip(tab["columns"], values):
+                if not col.endswith("_f_e"):
+                    continue
+                parts = col[:-4].split("+")
+                if parts[0].startswith("S") and "C" in parts:
+                    sc.append(v)
+                elif parts[0].startswith("S") and len(parts) == 1:
+                    s_only.append(v)
+    if not sc or not s_only:
+        return ""
+    return (f" In the paper, every S-with-C cell of Tables IX-XI lies at {min(sc):g}-{max(sc):g} % whatever n_p "
+            f"(0.5, 0.25 or 0.05), against {min(s_only):g}-{max(s_only):g} % with S alone and "
+            f"{published['table_IX']['j2'][published['table_IX']['columns'].index('C_f_e')]:g} % "
+            "with C alone (j = 2): a jump that hardly depends on how many stresses are missing (the readings "
+            "below test what could cause it).")
+
+
 def differences_markdown(results: Path, frame: pd.DataFrame, published: dict[str, Any] | None = None) -> str:
     """The report's write-up of the experiments on the large differences (issue 9, section 5)."""
     published = published or load_published()
@@ -710,8 +746,7 @@ def differences_markdown(results: Path, frame: pd.DataFrame, published: dict[str
         out += ["### Tables IX-XI: missing stresses together with missing contacts", "",
                 f"Of the Tables IX-XI numbers regenerated, the columns with both S and C: "
                 f"{verdict_counts(ix[both])}; all other columns: {verdict_counts(ix[~both])}. "
-                "So the paper's errors jump when S and C are combined (Table IX, j = 2: 34 % with S1, 28 % with C, "
-                "82 % with both), while ours add up."
+                "So the paper's errors jump when S and C are combined, while ours add up." + _sc_pattern(published)
                 if both.any() else "", ""]
         agg = _read_csv(results / "study_table09_readings" / "aggregate.csv")
         if agg is not None and "reading" in agg:
@@ -742,27 +777,40 @@ def differences_markdown(results: Path, frame: pd.DataFrame, published: dict[str
     # Eqs. 28-29
     out += ["### Eqs. 28-29: the regression on A", ""] + fit_readings_markdown(results, published)
     # Tables VII-VIII: unit and origin changes of method 1
-    lines = []
+    lines, invariant = [], []
+    rows_m1 = ("method 1", "method 1, unit (um)", "method 1, origin (-1 km)")
     for scen, geo in (("table07", "uniaxial"), ("table08", "triaxial")):
-        vals = {}
-        for row in ("method 1", "method 1, unit (um)", "method 1, origin (-1 km)"):
+        agg = _read_csv(results / scen / "aggregate.csv")
+        if agg is None or "method" not in agg:
+            continue
+        texts, vals, state = [], {}, {}
+        for row in rows_m1:
             for col in ("no error", "N: stress noise"):
-                v = _cell_value(results, scen, {"method": row, "error": col}, "f_e")
-                if v:
-                    vals[(row, col)] = v[0]
+                sel = agg[(agg["method"] == row) & (agg["error"] == col)]
+                state[(row, col)] = "not run" if not len(sel) else "not optimal"
+                if len(sel) and int(sel["n_replicates"].iloc[0]) > 0:
+                    vals[(row, col)] = 100 * float(sel["f_e_mean"].iloc[0])
+            texts.append(" / ".join(f"{vals[(row, c)]:.3g} %" if (row, c) in vals else state[(row, c)]
+                                    for c in ("no error", "N: stress noise")))
+        lines.append(f"{geo}, f_e with no error / with noise: as given {texts[0]}, in micrometres {texts[1]}, "
+                     f"origin at -1 km {texts[2]}")
         if len(vals) == 6:
-            lines.append(f"{geo}: method 1 gives f_e = " + ", ".join(
-                f"{100 * vals[(r, 'no error')]:.2g} / {100 * vals[(r, 'N: stress noise')]:.3g} %"
-                for r in ("method 1", "method 1, unit (um)", "method 1, origin (-1 km)")) +
-                " (no error / noise; as given, in micrometres, origin at -1 km)")
+            invariant.append(all(abs(vals[(r, c)] - vals[("method 1", c)]) <= 0.5
+                                 for r in rows_m1[1:] for c in ("no error", "N: stress noise")))
+    if invariant and all(invariant):
+        verdict_text = (f"Ours are invariant to 0.5 percentage point, so the paper's method 1 rows ({_paper_m1(published)}) "
+                        "measure its solver's precision, not the method")
+    else:
+        verdict_text = ("Until every one of these cells is an optimal solve the measurement does not settle it; the paper's "
+                        f"method 1 rows ({_paper_m1(published)}) can only differ from the as-given row through "
+                        "precision")
     out += ["### Tables VII-VIII: unit change and origin shift", "",
             "Method 1's constraint K_eq f = 0 includes the force balance, so on its feasible set the moments and "
             "stress rows about the origin equal those about the particle centres, and a unit change scales its "
-            "objective uniformly: its optimum is exactly invariant. Measured with optimal solves: "
+            "objective uniformly: its optimum is exactly invariant. Measured: "
             + ("; ".join(lines) if lines else "(table07/table08 not regenerated in this design yet)") +
-            ". The paper's method 1 rows (100 % under noise in micrometres, 42 % at the origin shift) therefore "
-            "measure its solver's precision, not the method; method 2 does change (the unit and origin reweight "
-            "its force against its moment rows).", ""]
+            f". {verdict_text}. Method 2 does change (the unit and origin reweight its force against its moment "
+            "rows).", ""]
     # Fig. 7
     f7 = frame[(frame["table"] == "qualitative") & (frame["row"] == "fig07")]
     if not f7.empty:
