@@ -21,6 +21,7 @@ from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
 
+from ..atomic import atomic_write_text
 from ..dataset import Dataset
 from ..equilibrium import equilibrium_report
 from ..errors import UserError
@@ -145,7 +146,7 @@ def run_dem(cfg: DemConfig, *, cache_dir: Path = DEFAULT_CACHE, n_procs: int = 1
         raise DemRunError(f"no stage reached equilibrium ({len(attempts)} attempts); see {folder}:\n"
                           + "\n".join(f"  stage {s}: {r}" for s, r in sorted(reasons.items())))
     missing = {s: r for s, r in reasons.items() if s not in accepted}
-    (folder / "result.json").write_text(json.dumps(
+    atomic_write_text(folder / "result.json", json.dumps(  # written last and whole: marks the run done
         {"config": cfg.to_dict(), "attempts": attempts, "accepted_stages": sorted(accepted),
          "missing_stages": {str(s): r for s, r in sorted(missing.items())}}, indent=2))
     result = load_cached(cfg, cache_dir)
