@@ -86,3 +86,108 @@ def test_literal_optimum_is_a_weighted_squared_optimum(noisy):
     sq = solve(dataclasses.replace(pb, objective="squared", lam=w), tol=1e-10)
     x = pb.unknowns(sq.forces_n)
     assert abs(pb.objective_value(x) - lit.objective) <= 1e-6 * lit.objective
+
+
+def origin_form(pb, ds):
+    """Method 1 as spec section 5 writes it: K_eq and K_st with lever arms from the origin."""
+    import dataclasses
+
+    import scipy.sparse as sp
+
+    from harness.operators import build_operators
+
+    ops = build_operators(ds, lever="origin", kappa="unit")
+    L = pb.length_scale_m
+    return dataclasses.replace(pb, A_eq=sp.csr_matrix(ops.K_eq @ pb.basis) / L,
+                               A_st=sp.csr_matrix(ops.K_st @ pb.basis) / L)
+
+
+def test_method1_centred_form_has_the_origin_forms_optimum(noisy):
+    """build_problem writes method 1 about the particle centres: the same feasible set
+    (K_eq^o = T K_eq^c, T invertible) and, on it, the same objective. Checked at the
+    optimum of each: both objectives agree, and each optimum is feasible for the other."""
+    centred = build_problem(noisy, method=1)
+    origin = origin_form(centred, noisy)
+    a = solve(centred, tol=1e-10)
+    b = solve(origin, tol=1e-10)
+    assert a.status == b.status == "optimal"
+    xa, xb = centred.unknowns(a.forces_n), centred.unknowns(b.forces_n)
+    assert abs(origin.objective_value(xa) - b.objective) <= 1e-6 * b.objective
+    assert abs(centred.objective_value(xb) - a.objective) <= 1e-6 * a.objective
+    scale = np.linalg.norm(centred.A_eq @ xa) + np.linalg.norm(centred.A_st @ xa)
+    assert np.linalg.norm(origin.A_eq @ xa) <= 1e-6 * scale
+
+
+def test_method1_survives_an_origin_shift(noisy):
+    """The -1 km shift that stopped the origin form with a numerical error: the centred
+    form solves it to the unshifted optimum."""
+    from harness.perturbations import shift_origin
+
+    base = solve(build_problem(noisy, method=1))
+    moved_ds = shift_origin(noisy, (-1000.0, -1000.0, -1000.0))
+    moved = solve(build_problem(moved_ds, method=1))
+    assert moved.status == "optimal"
+    assert abs(moved.objective - base.objective) <= 1e-6 * base.objective
+    assert solve(origin_form(build_problem(moved_ds, method=1), moved_ds)).status != "optimal"
+
+
+@pytest.mark.parametrize("kw", [dict(), dict(norm=1), dict(objective="squared"), dict(method=1),
+                                dict(method=2, lam=0.1)])
+def test_block_scaling_leaves_the_optimiser_unchanged(noisy, kw):
+    """One scalar per norm block (Problem.block_scaled) divides the objective by a constant:
+    the optimum of the scaled problem, evaluated in the original, is the original optimum."""
+    pb = build_problem(noisy, **kw)
+    scaled = pb.block_scaled()
+    assert scaled.A_eq.shape == pb.A_eq.shape and not np.allclose(scaled.b, pb.b)
+    ref = solve(pb)
+    got = solve(scaled)
+    assert ref.status == got.status == "optimal"
+    assert abs(pb.objective_value(pb.unknowns(got.forces_n)) - ref.objective) <= 1e-6 * ref.objective
+
+
+def test_fallback_chain_records_the_attempt_that_succeeded(noisy):
+    from harness.inference.attempts import Attempt, solve_with_fallback
+
+    pb = build_problem(noisy)
+    sol = solve_with_fallback(pb, options=dict(max_iter=3),
+                              chain=(Attempt("more iterations", dict(max_iter=200)),))
+    assert sol.status == "optimal" and sol.attempt == "more iterations"
+    assert sol.attempts == ("as given: max_iter", "more iterations: optimal")
+    ref = solve(pb)
+    assert abs(sol.objective - ref.objective) <= 1e-7 * ref.objective
+    assert sol.solve_seconds >= ref.solve_seconds * 0.1  # both attempts are timed
+    alone = solve_with_fallback(pb, options=dict(max_iter=3), chain=())
+    assert alone.status == "max_iter" and alone.attempts == ("as given: max_iter",)
+
+
+def test_an_optimal_status_beaten_by_an_earlier_feasible_point_is_refuted(noisy):
+    """A loose-tolerance 'optimal' whose objective a tight (but unfinished) earlier
+    iterate beats is kept as inaccurate, with the reason in the attempts."""
+    from harness.inference.attempts import Attempt, solve_with_fallback, violation
+
+    pb = build_problem(noisy)
+    sol = solve_with_fallback(pb, options=dict(tol=1e-10, max_iter=13),
+                              chain=(Attempt("loose", dict(tol=1e-1, max_iter=200)),))
+    first = solve(pb, tol=1e-10, max_iter=13)
+    assert first.status != "optimal" and violation(pb, pb.unknowns(first.forces_n)) <= 1e-7
+    assert sol.status == "inaccurate" and "refuted" in sol.attempts[-1], sol.attempts
+
+
+def test_a_zero_optimum_is_flagged_degenerate(noisy):
+    """A method-1 problem whose only feasible point is f = 0 (here: the hard constraint
+    says the normal forces, all >= 0, sum to zero) is optimal and flagged degenerate."""
+    import dataclasses
+
+    import scipy.sparse as sp
+
+    from harness.inference.attempts import solve_with_fallback
+
+    pb = build_problem(noisy, method=1)
+    ones = sp.csr_matrix(np.ones((1, pb.n_contacts)))
+    A_eq = sp.csr_matrix((ones @ sp.csr_matrix(
+        (np.ones(pb.n_contacts), (np.arange(pb.n_contacts), pb.first_unknown)),
+        shape=(pb.n_contacts, pb.n_unknowns))))
+    zero_only = dataclasses.replace(pb, A_eq=A_eq)
+    sol = solve_with_fallback(zero_only)
+    assert sol.status == "optimal" and sol.degenerate
+    assert not solve_with_fallback(pb).degenerate

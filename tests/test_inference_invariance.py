@@ -56,17 +56,26 @@ def test_method3_is_invariant(exact, noisy, transform):
     assert rel(ex.forces_n, exact.force_n) < 1e-6
 
 
-# What methods 1 and 2 lose, measured on this packing (noisy stresses): the relative
-# change of the forces after the transformation. Method 1 is invariant in exact
-# arithmetic (K_eq f = 0 makes origin lever arms equivalent) but the -1 km shift puts
-# 1e3 m lever arms against 1e-3 m ones and the solve degrades; method 2 also re-weights
-# its force rows (kappa = 1) when the unit changes. Measured (5^3 packing, seed 7):
-# method 2 m->um 0.37, method 2 shift 0.29 (numerical_error), method 1 shift 0.22
-# (numerical_error), against < 1e-6 for method 3.
+@pytest.mark.parametrize("transform", [to_micrometres, shift_origin])
+def test_method1_is_invariant(noisy, transform):
+    """Method 1 is invariant in exact arithmetic (K_eq f = 0 makes origin lever arms
+    equivalent), and build_problem writes it in that origin-free form: the -1 km shift
+    that stopped the origin form with a numerical error (relative force change 0.22)
+    now changes the forces by 2e-5 (measured), at the tolerance of the solve."""
+    settings = InferenceSettings(method=1)
+    base = infer(noisy, settings)
+    moved = infer(transform(noisy), settings, truth=noisy)
+    assert rel(moved.forces_n, base.forces_n) < 1e-4
+    assert abs(moved.force_errors["all"].f_e - base.force_errors["all"].f_e) < 1e-5
+
+
+# What method 2 loses, measured on this packing (noisy stresses): the relative change of
+# the forces after the transformation: it re-weights its force rows (kappa = 1) when the
+# unit changes, and the -1 km shift weights force balance 1e6 times the moments.
+# Measured (5^3 packing, seed 7): m->um 0.37, shift 0.29, against < 1e-6 for method 3.
 @pytest.mark.parametrize("method,transform,min_change", [
     (2, to_micrometres, 1e-2),
     (2, shift_origin, 1e-2),
-    (1, shift_origin, 1e-3),
 ])
 def test_methods_1_and_2_are_not_invariant(noisy, method, transform, min_change):
     settings = InferenceSettings(method=method)

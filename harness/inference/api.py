@@ -14,7 +14,7 @@ from ..metrics import Evaluation, ForceErrors, force_errors, measure
 from ..operators import stresses_from_forces
 from .problem import Cone, Objective, build_problem
 from .solution import InferenceError, Solution
-from .solvers import get_solver
+from .attempts import solve_with_fallback
 
 log = logging.getLogger(__name__)
 
@@ -127,9 +127,8 @@ def infer(
                                 facets=settings.facets)
     except ValueError as err:
         raise UserError(str(err)) from None
-    solve = get_solver(settings.solver)
     try:
-        solution = solve(problem, **solve_settings(settings))
+        solution = solve_with_fallback(problem, settings.solver, solve_settings(settings))
     except ValueError as err:
         raise UserError(f"{settings.solver}: {err}") from None
     log.info("inference: %s after %d iterations, %.3f s", solution.status, solution.iterations,

@@ -9,7 +9,7 @@ into their own standard form.
 from __future__ import annotations
 
 import logging
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Literal
 
 import numpy as np
@@ -129,6 +129,26 @@ class Problem:
             return lam * eq**2 + st**2
         return lam * eq + st
 
+    def block_scaled(self) -> "Problem":
+        """The same problem with each norm block divided by one scalar, its RMS row norm:
+        A_eq / s_eq, (A_st, b) / s_st, lambda s_eq / s_st (lambda s_eq^2 / s_st^2 for the
+        squared objective). The objective becomes the original one divided by s_st (s_st^2),
+        so the optimiser is unchanged; only a scalar per norm keeps a sum of norms intact."""
+        s_eq = _rms_row_norm(self.A_eq)
+        s_st = _rms_row_norm(self.A_st)
+        lam = self.lam
+        if lam is not None:
+            ratio = s_eq / s_st
+            lam = lam * (ratio**2 if self.objective == "squared" else ratio)
+        return replace(self, A_eq=(self.A_eq / s_eq).tocsr(), A_st=(self.A_st / s_st).tocsr(),
+                       b=self.b / s_st, lam=lam)
+
+
+def _rms_row_norm(A: sp.csr_matrix) -> float:
+    """sqrt(sum A_ij^2 / rows), or 1 for an empty or zero matrix."""
+    s = float(np.sqrt(A.multiply(A).sum() / A.shape[0])) if A.shape[0] else 0.0
+    return s if np.isfinite(s) and s > 0 else 1.0
+
 
 def local_basis(normals: np.ndarray, frictional: np.ndarray) -> tuple[sp.csr_matrix, np.ndarray]:
     """(3 N_c, n_u) map from local unknowns (f_n[, f_t1, f_t2]) to global forces, and
@@ -173,6 +193,15 @@ def build_problem(
 
     Methods 1 and 2 use lever arms from the origin and kappa = 1 (spec section 5);
     lam defaults to 1 for methods 2 and 3 and must be None for method 1.
+
+    Method 1 is assembled in an equivalent, origin-free form: per particle the origin
+    rows are K_eq^o = T_p K_eq^c and K_st^o = K_st^c + sym(c_p (x) F_p), with K^c the
+    rows about the particle centre c_p, F_p its force sum and T_p = [[I, 0], [[c_p]x, I]]
+    invertible. So K_eq^o f = 0 and K_eq^c f = 0 are the same constraint, and on it
+    F_p = 0 makes K_st^o f = K_st^c f: same feasible set, same objective, same optimum.
+    The origin form carries lever arms 1e6 times the particle size after a 1 km origin
+    shift, on which the interior point stops with a numerical error
+    (tests/test_inference_backends.py).
     """
     if method not in (1, 2, 3):
         raise ValueError(f"method must be 1, 2 or 3, not {method!r}")
@@ -184,7 +213,7 @@ def build_problem(
     if method == 3:
         ops = build_operators(ds, lever="centre", kappa="coordination")
     else:
-        ops = build_operators(ds, lever="origin", kappa="unit")
+        ops = build_operators(ds, lever="origin" if method == 2 else "centre", kappa="unit")
     mu = np.asarray(ds.contact_friction, float)
     frictional = mu > 0
     basis, first = local_basis(ds.contact_normal, frictional)

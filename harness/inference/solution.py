@@ -29,7 +29,9 @@ class Solution:
     (N m)^2 for "squared"); residuals are the solver's own (scaled) measures.
     ``attempt``: the label of the attempt of the fallback chain that gave this solution
     (harness.inference.attempts; "" for a single solve); ``attempts``: every attempt
-    tried, in order, as "label: status"."""
+    tried, in order, as "label: status". ``degenerate``: the optimum is f = 0 although
+    the stresses are not zero (e.g. method 1 with missing contacts, where only f = 0
+    satisfies K_eq f = 0 within the cones): a result of the method, not a failed solve."""
 
     status: Status
     native_status: str
@@ -46,6 +48,7 @@ class Solution:
     formulation: str = ""
     attempt: str = ""
     attempts: tuple[str, ...] = ()
+    degenerate: bool = False
 
     @classmethod
     def from_unknowns(

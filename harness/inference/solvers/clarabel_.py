@@ -159,7 +159,7 @@ def build(problem: Problem, formulation: str = "aux"):
             r1, r2, c2 = blocks.pad(A1, 0), blocks.pad(A2, 0), b
         else:
             _residual_equalities(blocks, problem, off1, off2)
-            r1 = blocks.pad(sp.identity(m1, format="csr"), off1)
+            r1 = None if hard_eq else blocks.pad(sp.identity(m1, format="csr"), off1)
             r2, c2 = blocks.pad(sp.identity(m2, format="csr"), off2), np.zeros(m2)
         if not hard_eq:
             q[t1] = lam

@@ -1,0 +1,150 @@
+"""The fallback chain: a solve that does not reach an optimum is retried with other
+settings of the same problem, each of which leaves the optimiser unchanged.
+
+    solution = solve_with_fallback(problem, "clarabel", {"tol": 1e-8})
+
+The first attempt is the caller's own set-up; the next ones are only tried after a
+non-optimal status. The returned Solution names the attempt that gave it
+(``Solution.attempt``) and lists every attempt tried with its status
+(``Solution.attempts``); when none is optimal it is the last attempt's, with its status.
+An attempt the back-end calls optimal is refuted (kept as "inaccurate") when an earlier
+attempt reached a lower objective at a point that satisfies the constraints: measured on
+method 2 after a 1 km origin shift, where Clarabel called "Solved" points whose objective
+was 4-5 times that of its own numerical-error iterates. A solution whose forces are all
+zero is flagged ``degenerate`` (a result of the method, e.g. method 1 with missing contacts).
+Which attempt rescues which case was measured on Tables VII/VIII (see DEFAULT_CHAIN).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from .problem import Problem
+from .solution import Solution
+from .solvers import get_solver
+from .solvers.common import pyramid_rows
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class Attempt:
+    """One set-up: back-end keyword overrides, and whether the problem is block-scaled
+    (Problem.block_scaled: one scalar per norm, the optimiser unchanged)."""
+
+    label: str
+    options: dict[str, Any] = field(default_factory=dict)
+    block_scaled: bool = False
+
+
+#: Clarabel retries, in order. Measured on the 591-sphere Tables VII/VIII cases that the
+#: default set-up left non-optimal (methods 2 after a unit change, lambda = 10, exact or
+#: withheld stresses): Clarabel's equilibration is bounded to [1e-4, 1e4] by default,
+#: while these problems' rows are up to 1e6 apart; wider bounds, then one scalar per
+#: norm block, then the auxiliary formulation with QDLDL.
+CLARABEL_CHAIN: tuple[Attempt, ...] = (
+    Attempt("wide equilibration", dict(equilibrate_max_scaling=1e8, equilibrate_min_scaling=1e-8,
+                                       equilibrate_max_iter=50)),
+    Attempt("block-scaled", block_scaled=True),
+    Attempt("block-scaled, wide equilibration",
+            dict(equilibrate_max_scaling=1e8, equilibrate_min_scaling=1e-8,
+                 equilibrate_max_iter=50), block_scaled=True),
+    Attempt("aux/qdldl", dict(formulation="aux", linear_solver="qdldl")),
+)
+
+#: back-end name -> its retries (a back-end absent here gets no retry)
+DEFAULT_CHAIN: dict[str, tuple[Attempt, ...]] = {"clarabel": CLARABEL_CHAIN}
+
+
+def run_attempt(problem: Problem, solver: str, options: dict[str, Any], attempt: Attempt) -> Solution:
+    """One attempt; objective and residual norms always those of the original ``problem``."""
+    solve = get_solver(solver)
+    target = problem.block_scaled() if attempt.block_scaled else problem
+    sol = solve(target, **{**options, **attempt.options})
+    if attempt.block_scaled:
+        x = problem.unknowns(sol.forces_n)
+        sol = dataclasses.replace(sol, objective=problem.objective_value(x),
+                                  objective_terms=problem.residual_norms(x))
+    return sol
+
+
+#: an optimal attempt is refuted when an earlier, constraint-feasible attempt reached an
+#: objective lower by more than this fraction
+REFUTE_RELATIVE = 1e-6
+#: constraint violation (scaled units, relative to max(1, max |x|)) below which an
+#: attempt's point counts as feasible
+FEASIBLE_VIOLATION = 1e-7
+#: scaled unknowns (forces in units of the problem's force scale, a typical contact
+#: force) below this are zero: the interior point ends 2e-8 to 5e-8 from the apex when
+#: f = 0 is the optimum (measured on method 1 with 1 % of the contacts missing)
+ZERO_FORCE_SCALED = 1e-6
+
+
+def violation(problem: Problem, x: np.ndarray) -> float:
+    """Largest violation of the constraints (f_n >= 0, cones or pyramid, and K_eq f = 0
+    for method 1) at scaled unknowns x, relative to max(1, max |x|); inf if x is not finite."""
+    if not np.all(np.isfinite(x)):
+        return np.inf
+    first, fr = problem.first_unknown, np.flatnonzero(problem.frictional)
+    v = [0.0, float(-x[first].min(initial=0.0))]
+    if len(fr) and problem.cone == "soc":
+        f = first[fr]
+        v.append(float((np.hypot(x[f + 1], x[f + 2]) - problem.mu[fr] * x[f]).max()))
+    elif len(fr):
+        v.append(float((pyramid_rows(problem) @ x).max()))
+    if problem.method == 1:
+        v.append(float(np.abs(problem.A_eq @ x).max(initial=0.0)))
+    return max(v) / max(1.0, float(np.abs(x).max(initial=0.0)))
+
+
+def _refuted(problem: Problem, sol: Solution, earlier: list[tuple[str, Solution]]) -> str:
+    """The label of an earlier feasible attempt whose objective beats ``sol``'s, or ""."""
+    for label, other in earlier:
+        x = problem.unknowns(other.forces_n)
+        if (violation(problem, x) <= FEASIBLE_VIOLATION
+                and other.objective < sol.objective * (1.0 - REFUTE_RELATIVE)):
+            return label
+    return ""
+
+
+def solve_with_fallback(
+    problem: Problem,
+    solver: str = "clarabel",
+    options: dict[str, Any] | None = None,
+    chain: tuple[Attempt, ...] | None = None,
+) -> Solution:
+    """Solve with the caller's set-up, then each attempt of ``chain`` (default: the
+    back-end's DEFAULT_CHAIN entry) until one is optimal. ``solve_seconds`` of the result
+    covers every attempt (its ``build_seconds`` the last one's)."""
+    options = dict(options or {})
+    chain = DEFAULT_CHAIN.get(solver, ()) if chain is None else chain
+    tried: list[str] = []
+    earlier: list[tuple[str, Solution]] = []
+    sol = None
+    seconds = 0.0
+    for attempt in (Attempt("as given"), *chain):
+        sol = run_attempt(problem, solver, options, attempt)
+        seconds += sol.build_seconds + sol.solve_seconds
+        tried.append(f"{attempt.label}: {sol.status}")
+        if sol.ok:
+            beaten_by = _refuted(problem, sol, earlier)
+            if not beaten_by:
+                break
+            # the back-end called optimal a point that a feasible earlier point beats
+            tried[-1] += f" (refuted: {beaten_by!r} reached a lower objective)"
+            sol = dataclasses.replace(sol, status="inaccurate")
+        log.info("%s attempt %r: %s (%s); trying the next", solver, attempt.label, sol.status,
+                 sol.native_status)
+        earlier.append((attempt.label, sol))
+    assert sol is not None
+    x = problem.unknowns(sol.forces_n)
+    degenerate = bool(sol.ok and np.abs(x).max(initial=0.0) <= ZERO_FORCE_SCALED
+                      and np.abs(problem.b).max(initial=0.0) > 0)
+    # the time of every attempt: a retry is part of the cost of this point
+    return dataclasses.replace(sol, attempt=attempt.label, attempts=tuple(tried),
+                               solve_seconds=seconds - sol.build_seconds, degenerate=degenerate)
