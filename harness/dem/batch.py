@@ -7,6 +7,7 @@ import logging
 import shutil
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
+from ..atomic import atomic_write_text
 
 from ..errors import UserError
 from ..toml_files import read_toml
@@ -71,7 +72,7 @@ def _record(out_dir: Path, built: list[str], left_out: dict[str, str], cfg: DemC
         record[name] = {"reason": why, "config": cfg.to_dict()}
     path = out_dir / LEFT_OUT_FILE
     if record:
-        path.write_text(json.dumps(dict(sorted(record.items())), indent=1) + "\n")
+        atomic_write_text(path, json.dumps(dict(sorted(record.items())), indent=1) + "\n")
     elif path.exists():
         path.unlink()
 
