@@ -333,3 +333,20 @@ def test_measured_data_with_compression_positive_stresses_stop(tmp_path):
 def test_the_shipped_example_passes_the_sign_check():
     data = read_measured(EXAMPLE)
     assert not any("tensile" in w for w in data.warnings)
+
+
+def test_a_solve_that_explains_no_stress_names_the_convention():
+    """Past the reader (here: stresses negated after reading), the solve finds forces ~0: stop, naming the convention."""
+    import dataclasses
+
+    from harness.measured.workflow import run_measured
+    from harness.sign_convention import SignConventionError, vanishing_forces_problem
+
+    data = read_measured(EXAMPLE)
+    flipped = dataclasses.replace(data, dataset=data.dataset.replace(stress_pa=-data.dataset.stress_pa))
+    with pytest.raises(SignConventionError, match=r"the inferred forces are ~0 while the stresses are not .*"
+                                                  r"tension positive"):
+        run_measured(flipped, replicates=0, regression=None)
+    given = data.dataset.stress_pa
+    assert vanishing_forces_problem(given, given) is None
+    assert vanishing_forces_problem(given, 1e-3 * given) is not None

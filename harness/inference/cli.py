@@ -13,6 +13,7 @@ import pandas as pd
 
 from ..dataset import Dataset
 from ..errors import UserError
+from ..sign_convention import SignConventionError, vanishing_forces_problem
 from .api import InferenceSettings, infer
 from .problem import DEFAULT_LAMBDA
 
@@ -87,6 +88,8 @@ def run(args: argparse.Namespace) -> int:
                                  objective=args.objective, cone=args.cone, facets=args.facets,
                                  solver=args.solver, tol=args.tol)
     result = infer(ds, settings, require_optimal=False)
+    if result.solution.status == "optimal" and (sign := vanishing_forces_problem(ds.stress_pa, result.stress_pa)):
+        raise SignConventionError(f"{args.dataset}: {sign}")
     summary = result.summary()
     summary["dataset"] = str(args.dataset)
     summary["stress_noise"] = {"scale": args.stress_noise, "seed": args.seed}

@@ -9,6 +9,7 @@ from typing import Any
 
 import numpy as np
 
+from ..sign_convention import SignConventionError, vanishing_forces_problem
 from .estimate import MonteCarloEstimate, monte_carlo, stress_amplitude, stress_amplitude_interval
 from .reader import MeasuredData
 from .recommend import advice, load_recommendations
@@ -85,6 +86,8 @@ def run_measured(data: MeasuredData, *, replicates: int = 20, seed: int = 0,
     ds, cfg = data.dataset, data.config
     settings = cfg.inference_settings()
     result = infer(ds, settings)  # raises InferenceError (a UserError) unless optimal
+    if sign := vanishing_forces_problem(ds.stress_pa, result.stress_pa):
+        raise SignConventionError(f"{data.folder}: {sign}")
     warnings = list(data.warnings)
     A = stress_amplitude(ds, cfg.stress_noise_sd_pa[0])
     A_lo, A_hi = stress_amplitude_interval(ds, cfg.stress_noise_sd_pa[0])
