@@ -130,3 +130,57 @@ def test_paper_layout_puts_the_published_value_beside_ours(table07):
     line = next(ln for ln in md.splitlines() if ln.startswith("| method 3, j = 2") and "26 ±" in ln)
     assert f"| {pub['m3_j2'][pub['columns'].index('N_f_e')]:g} |" in line
     assert "**f_e (%)**" in md and "**theta_e (deg)**" in md and "**zeroed_fraction (%)**" in md
+
+
+# ---- the readings evaluator of the Table IX study ----------------------------------------
+
+@pytest.fixture(scope="module")
+def small(tmp_path_factory):
+    from harness.dem.assemble import assemble_stage
+    from harness.dem.config import DemConfig
+
+    from .datafiles import SMALL_CONFIG, SMALL_STAGE, SMALL_WALL_POSITIONS
+
+    ds = assemble_stage(SMALL_STAGE, DemConfig(**SMALL_CONFIG), SMALL_WALL_POSITIONS,
+                        {"name": "small", "loading": {"geometry": "uniaxial", "pressure_pa": 1e5},
+                         "materials": {"youngs_modulus_pa": 1e9, "friction_pp": 0.4}})
+    root = tmp_path_factory.mktemp("data")
+    ds.save(root / "small")
+    return str(root / "small")
+
+
+def _reading_point(small: str, reading: str, n_c: float = 0.05):
+    from harness.scenarios.spec import Point
+
+    chain = (("stress_noise", {"scale": 1.0}), ("missing_stresses", {"n_p": 0.5}), ("missing_contacts", {"n_c": n_c}))
+    return Point(scenario="readings", labels={}, dataset=small, chain=chain,
+                 inference={"method": 3, "norm": 2, "lam": 1.0, "reading": reading}, seed=7, replicate=0,
+                 evaluator="harness.analysis.paper_readings:evaluate_reading")
+
+
+def test_readings_find_the_deleted_contacts_and_agree_with_the_default_evaluator(small):
+    from dataclasses import replace
+
+    from harness.analysis.paper_readings import deleted_contacts, evaluate_reading, load_dataset
+    from harness.perturbations import apply_chain
+    from harness.scenarios.evaluate import run_point
+
+    point = _reading_point(small, "spec")
+    exact = load_dataset(small)
+    measured = apply_chain(exact, point.chain, point.seed, point.replicate)
+    deleted = deleted_contacts(exact, measured)
+    assert deleted.sum() == exact.n_contacts - measured.n_contacts == round(0.05 * exact.n_contacts)
+    spec = evaluate_reading(point)
+    assert spec.status == "optimal" and spec.metrics["n_deleted"] == deleted.sum()
+    default = run_point(replace(point, evaluator="inference", inference={"method": 3, "norm": 2, "lam": 1.0}))
+    assert spec.metrics["f_e"] == pytest.approx(default["metrics"]["f_e"], rel=1e-4)
+    counted = evaluate_reading(_reading_point(small, "f_e_counts_deleted"))
+    assert counted.metrics["f_e"] > spec.metrics["f_e"]  # the deleted contacts add their |f_GT| to the error
+
+
+def test_unknown_reading_is_a_user_error(small):
+    from harness.analysis.paper_readings import evaluate_reading
+    from harness.errors import UserError
+
+    with pytest.raises(UserError, match="unknown reading 'typo'"):
+        evaluate_reading(_reading_point(small, "typo"))
