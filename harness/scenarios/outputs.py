@@ -378,7 +378,13 @@ def _write_outputs_into(scenario: Scenario, records: list[PointRecord], summary:
         "datasets": sorted({dataset_meta(r.point.dataset)["dataset"] for r in records}),
         "dataset_sha256": sorted({r.material["dataset_sha256"] for r in records}),
         "source_sha256": sorted({r.material["source_sha256"] for r in records}),
-        "solvers": sorted({f"{r.material['solver']['name']} {r.material['solver']['version']}" for r in records}),
+        "solvers": sorted({f"{r.material['solver']['name']} {r.material['solver']['version']}" for r in records
+                           if r.material["solver"]["name"]}),
+        "methods": sorted({f"{r.material['method']['name']} {r.material['method']['version']}" for r in records
+                           if r.material.get("method")}),
+        "evaluators": sorted({f"{r.point.evaluator} (code {r.material['code']['evaluator'][:12]})" for r in records}),
+        "code_sha256": {k: sorted({r.material["code"][k] for r in records if k in r.material["code"]})
+                        for k in sorted({k for r in records for k in r.material["code"]})},
         "compute_s_total": float(np.nansum([o.get("elapsed_s", np.nan) for o in {r.key: r.outcome for r in records}.values()])),
         "n_from_cache": sum(r.cached for r in records),
         "extras": extras,
