@@ -190,7 +190,7 @@ class Registry:
                 continue
             finally:
                 self._loading_origin = None
-            if isinstance(obj, types.ModuleType) or any(e.obj is obj for e in self._entries.values()):
+            if isinstance(obj, types.ModuleType) or (ep.name in self._entries and self._entries[ep.name].obj is obj):
                 continue  # importing the module registered its pieces
             version = getattr(ep.dist, "version", None)
             try:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import importlib.metadata
 import json
+import re
 import textwrap
 from pathlib import Path
 
@@ -105,7 +106,7 @@ def test_entry_point_plugins_are_listed(monkeypatch, capsys):
     monkeypatch.syspath_prepend(str(PLUGIN.parents[1]))
     monkeypatch.setattr(registry, "_entry_points", lambda group: eps if group == "harness.methods" else [])
     fresh = registry.Registry("method", "harness.methods", registry._method_contract, builtins=("harness.methods",))
-    fresh._entries = dict(registry.METHODS._entries)
+    fresh._entries = {k: e for k, e in registry.METHODS._entries.items() if e.origin == "built-in"}
     monkeypatch.setattr(registry, "METHODS", fresh)
     monkeypatch.setitem(registry.ALL, "method", fresh)
     assert main(["methods", "--json"]) == 0
@@ -113,3 +114,19 @@ def test_entry_point_plugins_are_listed(monkeypatch, capsys):
     assert rows["lsq_ep_test"]["imports"] and rows["lsq_ep_test"]["origin"].startswith("entry point")
     assert not rows["broken_ep_test"]["imports"] and "no_such_plugin_module" in rows["broken_ep_test"]["error"]
     assert rows["method3"]["origin"] == "built-in" and rows["clarabel"]["kind"] == "solver"
+
+
+@pytest.mark.parametrize("edit, message", [
+    (lambda t: t.replace('title = "tiny"', 'titel = "tiny"'), "unknown key.s. titel; known:"),
+    (lambda t: t.replace("n_c = 0.05", "n_c = 5"), r"n_c = 5 is outside \[0, 1\]"),
+    (lambda t: t.replace('step = "stress_noise"', 'step = "stress_nois"'), "unknown perturbation 'stress_nois'"),
+    (lambda t: t.replace("/small", "/no_such_packing"), "no_such_packing: not a dataset folder"),
+    (lambda t: t.replace('version = 1\n', ''), "missing key 'version'"),
+])
+def test_suite_mistakes_are_named_before_anything_runs(tmp_path, suite, edit, message, capsys):
+    bad = tmp_path / "bad.toml"
+    bad.write_text(edit(suite.read_text()))
+    assert main(["bench", "--suite", str(bad), "--executor", "serial", "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert str(bad) in err and re.search(message, err), err
+    assert not (tmp_path / "o").exists()

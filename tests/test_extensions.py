@@ -152,7 +152,7 @@ def test_a_plugin_that_does_not_import_is_named(tmp_path, small):
     ('[outputs]\nmetrics = ["theta_e"]', "unknown metric 'theta_e'; choose from theta_e_deg"),
     ('[outputs]\ncolour = "red"', "outputs.colour: unknown key; known: plot"),
     ('[inference]\ntoll = 1e-4', "inference: unknown setting.s. toll"),
-    ('[inference]\nmethod = "no_such_method"', "unknown method 'no_such_method'; registered: method1"),
+    ('[inference]\nmethod = "no_such_method"', "unknown method 'no_such_method'; registered: .*method1"),
     ('[sweep]\nn_p = [0.1]\n[[cases.m]]\nlabel = "a"\ndataset = "x"\n[[expect]]\nmetric = "f_e"\ntrend = "up"',
      "trend 'up'; choose from increasing"),
 ])

@@ -135,7 +135,7 @@ def suite_scenario(suite: Suite, methods: list[MethodSpec]) -> Scenario:
             "dataset_name": [{"label": d, "dataset": d} for d in suite.datasets],
         },
     }
-    return parse_scenario(raw, suite.path.with_name(f"bench_{suite.name}.toml"))
+    return parse_scenario(raw, suite.path)
 
 
 def points(scenario: Scenario) -> list[Point]:

@@ -142,7 +142,8 @@ def parse_scenario(raw: dict[str, Any], path: Path) -> Scenario:
     if kind == "inference":
         import_plugins(scenario.plugins, path)
         # every step, setting and output checked before any point runs
-        validate_scenario(scenario, expand(scenario, resolve=lambda name: name))
+        validate_scenario(scenario, expand(scenario, resolve=lambda name: name),
+                          resolve=lambda name: resolve_dataset_for(scenario, name))
     return scenario
 
 

@@ -30,15 +30,26 @@ TRENDS = ("increasing", "decreasing", "flat", "below", "above")
 DATASET_COLUMNS = ("dataset", "geometry", "pressure_pa", "youngs_modulus_pa", "n_particles", "size_ratio")
 
 
-def validate_scenario(scenario: Scenario, points: list[Point]) -> None:
+def validate_scenario(scenario: Scenario, points: list[Point], resolve=None) -> None:
     """Raise ScenarioError listing every problem of ``scenario`` and its expanded ``points``
-    (nothing is run)."""
+    (nothing is run). ``resolve(name)`` finds a dataset (raising UserError when it cannot):
+    a scenario none of whose datasets exists is an error (some missing cells of a grid are
+    left out and reported at run time instead)."""
     where = str(scenario.path)
     problems: list[str] = []
     if scenario.kind != "inference":
         return
     if not points:
         problems.append("the sweep expands to zero points (an empty sweep or case axis?)")
+    elif resolve is not None:
+        missing = {}
+        for name in dict.fromkeys(p.dataset for p in points):
+            try:
+                resolve(name)
+            except UserError as err:
+                missing[name] = str(err)
+        if len(missing) == len({p.dataset for p in points}):
+            problems += [f"dataset: {msg}" for msg in missing.values()]
     problems += _chain_problems(points)
     if scenario.evaluator == "inference":
         problems += _inference_problems(points)
