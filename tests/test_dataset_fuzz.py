@@ -6,13 +6,14 @@ column dropped, renamed or turned into text, rows dropped or repeated, a file cu
 short, a dataset.json key removed or replaced), then loads it. Allowed outcomes: a
 ``UserError`` whose message is one line naming a file of the folder, or a dataset that
 infers to finite forces and finite error figures. Anything else (another exception, a
-NaN in the output) fails. Bounded for the default run: 50 derandomised examples.
+NaN in the output, more than 60 s for one example) fails. Bounded for the default run: 50 derandomised examples.
 """
 
 from __future__ import annotations
 
 import json
 import shutil
+import signal
 import tempfile
 from pathlib import Path
 
@@ -115,6 +116,19 @@ def _corrupt(folder: Path, data: st.DataObject) -> None:
           suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
 @given(data=st.data())
 def test_random_corruption_is_named_or_harmless(source, data):
+    def hang(signum, frame):
+        raise AssertionError("a corrupted dataset made the reader or the solve hang (> 60 s)")
+
+    previous = signal.signal(signal.SIGALRM, hang)
+    signal.alarm(60)
+    try:
+        _check_one(source, data)
+    finally:
+        signal.alarm(0)
+        signal.signal(signal.SIGALRM, previous)
+
+
+def _check_one(source: Path, data: st.DataObject) -> None:
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp) / "small"
         shutil.copytree(source, folder)

@@ -133,7 +133,11 @@ def _claim_and_run(task: tuple[Point, str | None, str | None]) -> dict[str, Any]
         return run_point(point)
     if _readable(entry, point.contact_arrays):
         return {"stored_by_other": True}
-    if not KeyLock(lock).acquire():
+    try:
+        claimed = KeyLock(lock).acquire()
+    except OSError:  # a remote worker that does not see the cache's file system: no lock to share
+        return run_point(point)
+    if not claimed:
         return {"deferred": True}
     if _readable(entry, point.contact_arrays):  # stored between our two looks
         _release(Path(lock))
