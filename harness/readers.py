@@ -3,9 +3,10 @@ registered in ``harness.registry.READERS``, and ``load_dataset`` picks one by na
 what the folder holds (each reader's ``detect``).
 
 Built-in readers: "harness" (the shipped ground-truth folder format, README "Dataset
-format") and "measured" (a measured-data folder, docs/measured_data.md). A reader for
-another DEM engine or file format registers the same way (entry-point group
-``harness.readers``); the LAMMPS reader is one.
+format"), "measured" (a measured-data folder, docs/measured_data.md), "liggghts" (a stage
+folder of LIGGGHTS dumps written by ``harness dem run``) and "lammps" (LAMMPS granular
+dumps, harness.io.lammps). A reader for another DEM engine or file format registers the
+same way (entry-point group ``harness.readers``).
 """
 
 from __future__ import annotations
@@ -50,6 +51,44 @@ def read_measured_dataset(path: str | Path) -> Dataset:
 READERS.register("lammps", read_lammps, detect=is_lammps_folder,
                  description="LAMMPS granular dumps (dump custom atoms, dump local pairs, fix wall/gran "
                              "contacts) with a lammps.toml sidecar (harness.io.lammps)")
+
+
+def _is_liggghts_stage(path: Path) -> bool:
+    path = Path(path)
+    return (all((path / f).is_file() for f in ("atoms.dump", "pairs.dump", "walls.dump"))
+            and (path.parent / "screen.log").is_file() and path.name.startswith("stage"))
+
+
+@READERS.register("liggghts", detect=_is_liggghts_stage,
+                  description="a stage<k> folder of LIGGGHTS dumps (atoms, pairs, walls) beside the run's screen.log, "
+                              "with the run's DemConfig in config.json there or result.json one level up")
+def read_liggghts_stage(path: str | Path) -> Dataset:
+    """Assemble stage k of a LIGGGHTS run from its dumps, as ``harness dem run`` does (the
+    servo wall positions come from the stage's DUMPED marker in screen.log)."""
+    import json
+
+    from .dem.config import DemConfig
+    from .dem.runner import _assemble
+
+    path = Path(path)
+    run_dir = path.parent
+    for cfg_file in (run_dir / "config.json", run_dir.parent / "result.json"):
+        if cfg_file.is_file():
+            raw = json.loads(cfg_file.read_text())
+            cfg = DemConfig(**raw.get("config", raw))
+            break
+    else:
+        raise UserError(f"{path}: no config.json in {run_dir} nor result.json in {run_dir.parent}: "
+                        "the reader needs the run's DemConfig (harness dem run writes result.json)")
+    try:
+        k = int(path.name[len("stage"):])
+    except ValueError:
+        raise UserError(f"{path}: a stage folder is named stage<k>") from None
+    datasets, _, reasons = _assemble(run_dir, cfg)
+    if k >= len(datasets):
+        why = next((r for r in reasons if r), "the run wrote no dump for it")
+        raise UserError(f"{path}: stage {k} cannot be assembled ({why})")
+    return datasets[k]
 
 
 def resolve_dataset(name_or_path: str | Path) -> Path:

@@ -228,3 +228,29 @@ def test_no_import_cycles():
     # a package importing its own submodules (harness.inference -> harness.inference.api) is not a cycle
     real = [c for c in cycles if not any(b.startswith(a + ".") for a, b in zip(c, c[1:]))]
     assert real == []
+
+
+def test_every_way_to_make_a_dataset_is_a_reader(tmp_path):
+    """The shipped format, measured data, a LIGGGHTS run folder and LAMMPS dumps all come
+    through harness.readers.read_dataset, each detected from what its folder holds."""
+    import json
+    import shutil
+
+    from harness.readers import read_dataset, reader_for
+
+    from .datafiles import SMALL_RUN
+
+    run = tmp_path / "run"
+    shutil.copytree(SMALL_RUN, run)
+    (run / "config.json").write_text(json.dumps(SMALL_CONFIG))
+    ds = read_dataset(run / "stage0")
+    ref = assemble_stage(SMALL_STAGE, DemConfig(**SMALL_CONFIG), SMALL_WALL_POSITIONS, {})
+    np.testing.assert_array_equal(ds.force_n, ref.force_n)
+    np.testing.assert_array_equal(ds.contact_point_m, ref.contact_point_m)
+    saved = ds.save(tmp_path / "saved")
+    assert reader_for(run / "stage0").name == "liggghts" and reader_for(saved).name == "harness"
+    assert reader_for(REPO / "examples" / "measured_example").name == "measured"
+    assert reader_for(REPO / "tests" / "data" / "lammps_small").name == "lammps"
+    (run / "config.json").unlink()
+    with pytest.raises(UserError, match="no config.json"):
+        read_dataset(run / "stage0")
