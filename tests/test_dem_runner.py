@@ -164,3 +164,28 @@ def test_cli_help_for_every_command(capsys):
             main(argv)
         assert exit_.value.code == 0
     assert "usage" in capsys.readouterr().out
+
+
+def test_protocol_fields_reach_the_deck(tmp_path):
+    base = render(DemConfig(pressures_pa=(1e5, 5e5)), tmp_path / "base").read_text()
+    assert "fix damp all viscous" in base and "set group all omegax 0.0" in base and "HARNESS STAGE prep" not in base
+    # a lubricated preparation: a first stage at mu = 0, then the friction is raised and stage 0 relaxes again
+    lub = render(DemConfig(pressures_pa=(1e5, 5e5), prep_friction_pp=0.0), tmp_path / "lub").read_text()
+    prep, rest = lub.split("# ---- preparation done")
+    assert "coefficientFriction peratomtypepair 2 0.0 0.0 0.0 0.0" in prep and "HARNESS STAGE prep START" in prep
+    assert "coefficientFriction peratomtypepair 2 0.4 0.0 0.0 0.0" in rest and "HARNESS STAGE 0 START" in rest
+    # contact damping only: no viscous damping and no spin zeroing
+    bare = render(DemConfig(damping_time_s=None), tmp_path / "bare").read_text()
+    assert "fix damp all viscous" not in bare and "set group all omegax" not in bare and "unfix damp" not in bare
+    # a snapshot while the servo works: dumped on the averaged force error alone, the walls not held
+    servo = render(DemConfig(snapshot="servo", force_tol=1e-3), tmp_path / "servo").read_text()
+    assert 'if "${ferr_ave} < 1.000000e-03" then' in servo and "servo/ctrlParam 1.000000e-12" not in servo
+    assert "servo/ctrlParam 1.000000e-12" in base
+
+
+@pytest.mark.parametrize("bad, match", [({"prep_friction_pp": -0.1}, "prep_friction_pp must be >= 0"),
+                                        ({"snapshot": "moving"}, "snapshot must be one of"),
+                                        ({"damping_time_s": 0.0}, "damping_time_s must be positive or None")])
+def test_protocol_fields_are_checked(bad, match):
+    with pytest.raises(UserError, match=match):
+        DemConfig(**bad)

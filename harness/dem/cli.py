@@ -37,6 +37,26 @@ def register(sub: argparse._SubParsersAction) -> None:
                      help="also copy each stage's dataset to these folders (one per pressure)")
     run.add_argument("--json", action="store_true", help="print a JSON summary")
     run.set_defaults(func=_run)
+    from .protocols import PROTOCOL_NAMES
+
+    prot = dsub.add_parser(
+        "protocols", help="compare preparation protocols on Table IV and f_e/theta_e (issue 13)",
+        description="Run LIGGGHTS for every (protocol, geometry, seed) at 0.1, 0.5 and 1 MPa (E = 1 GPa, 591 "
+        "spheres; cached), measure the Table IV figures, equilibrium and cost of each state and f_e, theta_e "
+        "under stress noise x1 at 0.1 MPa, and write the comparison with the paper to --out. The baseline at "
+        "seed 1 is read from the shipped datasets (the same default deck).")
+    prot.add_argument("--protocols", nargs="+", choices=PROTOCOL_NAMES, default=list(PROTOCOL_NAMES))
+    prot.add_argument("--geometries", nargs="+", choices=GEOMETRIES, default=list(GEOMETRIES))
+    prot.add_argument("--seeds", nargs="+", type=int, default=[1], help="DEM seeds")
+    prot.add_argument("--noise-seeds", nargs="+", type=int, default=[0, 1, 2], help="stress-noise seeds")
+    prot.add_argument("--jobs", type=int, default=2, help="LIGGGHTS runs at once")
+    prot.add_argument("--executor", choices=("process", "serial", "dask"), default="process")
+    prot.add_argument("--scheduler", metavar="ADDRESS", help="dask scheduler address")
+    prot.add_argument("--np", type=int, default=1, dest="n_procs", help="MPI ranks of each LIGGGHTS run")
+    prot.add_argument("--cache", type=Path, default=None, help="run cache (default ./runs)")
+    prot.add_argument("--cached-only", action="store_true", help="start no LIGGGHTS run; report what is cached")
+    prot.add_argument("--out", type=Path, default=Path("results/dem_protocols"))
+    prot.set_defaults(func=_protocols)
     dem.set_defaults(func=lambda args: dem.print_help() or 2)
 
 
@@ -82,4 +102,25 @@ def _run(args: argparse.Namespace) -> int:
         for s, why in sorted(result.missing.items()):
             print(f"  stage {s} left out: {why}")
         print("each stage folder is a dataset: harness dataset info FOLDER, harness infer FOLDER")
+    return 0
+
+
+def _protocols(args: argparse.Namespace) -> int:
+    import shlex
+    import sys
+
+    from ..dataset_cli import SHIPPED
+    from .protocols import collect, run_study, write_report
+    from .runner import DEFAULT_CACHE
+
+    runs = run_study(args.protocols, args.geometries, args.seeds, cache_dir=args.cache or DEFAULT_CACHE,
+                     shipped=SHIPPED, jobs=args.jobs, executor=args.executor, scheduler=args.scheduler,
+                     n_procs=args.n_procs, noise_seeds=args.noise_seeds, cached_only=args.cached_only)
+    frame = collect(runs)
+    command = "harness " + " ".join(shlex.quote(a) for a in sys.argv[1:])
+    out = write_report(frame, runs, args.out, command)
+    print(f"{len(frame)} states from {sum(r.get('ok', False) for r in runs)} runs -> {out / 'README.md'}")
+    for r in runs:
+        if not r.get("ok"):
+            print(f"  not done: {r.get('protocol')} {r.get('geometry')} seed {r.get('seed')}: {r['error'].splitlines()[0]}")
     return 0

@@ -23,7 +23,9 @@ GEOMETRIES = ("uniaxial", "triaxial")
 #: which the equilibrium acceptance certifies on the result)
 PHYSICAL_FIELDS = ("geometry", "pressures_pa", "n_particles", "radius_m", "size_ratio", "density_kg_m3",
                    "youngs_modulus_pa", "poisson_ratio", "restitution", "friction_pp", "friction_pw",
-                   "box_edge_m", "seed")
+                   "box_edge_m", "seed", "prep_friction_pp", "snapshot")
+#: how the deck takes its snapshot: after the packing came to rest, or while the servo works
+SNAPSHOTS = ("rest", "servo")
 
 
 @dataclass(frozen=True)
@@ -65,7 +67,16 @@ class DemConfig:
     #: viscous damping time constant while relaxing (s): about the inertial time
     #: d sqrt(rho / P) of a grain at 0.1 MPa (and 300 Rayleigh steps at E = 1 GPa). In
     #: Rayleigh steps it made a 100 GPa packing so overdamped that it crept for 10^6 steps.
-    damping_time_s: float = 1.5e-4
+    #: None: no artificial dissipation at all (no fix viscous, no zeroing of spins after each
+    #: chunk); only the contact damping of the restitution coefficient removes energy.
+    damping_time_s: float | None = 1.5e-4
+    #: particle-particle friction while the first stage is compressed and relaxed (a
+    #: lubricated preparation); the packing is then relaxed again at friction_pp. None: friction_pp throughout.
+    prep_friction_pp: float | None = None
+    #: "rest": dump once the kinetic energy and the servo error meet the rest criteria, after
+    #: settling with the walls held; "servo": dump as soon as the servo error averaged over 10
+    #: steps is below force_tol, the servo still working (then settle_steps runs with the servo on)
+    snapshot: str = "rest"
     #: relaxation is checked every chunk_steps; a stage gives up after max_stage_steps,
     #: plus, for the first stage, the time a wall needs to cross the box approach_crossings
     #: times at vel_max (loose spheres pushed ahead of it slow it to about half of vel_max,
@@ -88,9 +99,17 @@ class DemConfig:
         if list(self.pressures_pa) != sorted(self.pressures_pa):
             raise UserError(f"pressures_pa must increase (one run loads in stages): {self.pressures_pa}")
         for name in ("n_particles", "radius_m", "density_kg_m3", "youngs_modulus_pa", "box_edge_m",
-                     "timestep_safety", "chunk_steps", "max_stage_steps", "damping_time_s"):
+                     "timestep_safety", "chunk_steps", "max_stage_steps", "settle_steps"):
             if not getattr(self, name) > 0:
                 raise UserError(f"{name} must be positive, got {getattr(self, name)}")
+        if self.damping_time_s is not None and not self.damping_time_s > 0:
+            raise UserError(f"damping_time_s must be positive or None (no viscous damping), got {self.damping_time_s}")
+        for name in ("friction_pp", "friction_pw", "prep_friction_pp"):
+            value = getattr(self, name)
+            if value is not None and not value >= 0:
+                raise UserError(f"{name} must be >= 0, got {value}")
+        if self.snapshot not in SNAPSHOTS:
+            raise UserError(f"snapshot must be one of {SNAPSHOTS}, not {self.snapshot!r}")
         if not 0.0 < self.restitution <= 1.0:
             raise UserError(f"restitution must be in (0, 1], got {self.restitution}")
         if self.size_ratio < 1.0:
@@ -173,9 +192,9 @@ class DemConfig:
         return self.density_kg_m3 * 4.0 / 3.0 * math.pi * self.radius_m**3
 
     @property
-    def damping_kg_s(self) -> float:
-        """fix viscous gamma giving the smallest sphere the damping time constant damping_time_s."""
-        return self.small_sphere_mass_kg / self.damping_time_s
+    def damping_kg_s(self) -> float | None:
+        """fix viscous gamma giving the smallest sphere the damping time constant damping_time_s (None: none)."""
+        return None if self.damping_time_s is None else self.small_sphere_mass_kg / self.damping_time_s
 
     @property
     def liggghts_seeds(self) -> tuple[int, int, int, int]:

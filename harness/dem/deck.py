@@ -126,6 +126,11 @@ def _set_gain(cfg: DemConfig, kp: float, quoted: bool = False) -> str:
     return " ".join(f'"{line}"' for line in lines) if quoted else "\n".join(lines)
 
 
+def _friction_fix(mu_pp: float, mu_pw: float) -> str:
+    """The property/global fix of the friction coefficients (types 1 = particles, 2 = walls)."""
+    return f"fix m4 all property/global coefficientFriction peratomtypepair 2 {mu_pp} {mu_pw} {mu_pw} {mu_pw}"
+
+
 def render(cfg: DemConfig, run_dir: Path) -> Path:
     """Write the deck and wall meshes of ``cfg`` into ``run_dir``; return the deck path."""
     run_dir.mkdir(parents=True, exist_ok=True)
@@ -135,16 +140,27 @@ def render(cfg: DemConfig, run_dir: Path) -> Path:
     wall_fixes, servo_variables, thermo_walls, walls_print = _servo_lines(cfg)
     stage_template = _Template((TEMPLATE_DIR / "stage.in").read_text())
     box_volume = L**3
+    damped = cfg.damping_kg_s is not None
+    # (stage name, pressure, index into pressures_pa): a lubricated preparation is one more
+    # stage at the first pressure, before the friction is raised to friction_pp
+    plan = [(str(k), p, k) for k, p in enumerate(cfg.pressures_pa)]
+    if cfg.prep_friction_pp is not None:
+        plan.insert(0, ("prep", cfg.pressures_pa[0], 0))
     stages = []
-    for k, p in enumerate(cfg.pressures_pa):
-        stage_dir = f"stage{k}"
+    for name, p, k in plan:
+        first = name == plan[0][0]
+        stage_dir = f"stage{name}"
         (run_dir / stage_dir).mkdir(exist_ok=True)
+        ke_tol = f"{cfg.ke_tol * p * box_volume * p / cfg.youngs_modulus_pa:.6e}"
+        rest_test = (f"${{ferr_ave}} < {cfg.force_tol:.6e}" if cfg.snapshot == "servo"
+                     else f"(${{kenow}} < {ke_tol}) && (${{ferr}} < {cfg.force_tol:.6e})")
         stages.append(stage_template.substitute(
-            k=k, pressure=f"{p:.12e}", gamma=f"{cfg.damping_kg_s:.12e}", dt=f"{cfg.timestep_s(p):.12e}",
-            max_chunks=max(1, cfg.max_stage_steps // cfg.chunk_steps) + (cfg.approach_chunks if k == 0 else 0),
-            chunk_steps=cfg.steps(cfg.chunk_steps, p),
-            ke_tol=f"{cfg.ke_tol * p * box_volume * p / cfg.youngs_modulus_pa:.6e}",
-            force_tol=f"{cfg.force_tol:.6e}", stage_dir=stage_dir,
+            k=name, pressure=f"{p:.12e}", dt=f"{cfg.timestep_s(p):.12e}",
+            damp_on=f"fix damp all viscous {cfg.damping_kg_s:.12e}" if damped else "# no viscous damping",
+            damp_off="unfix damp" if damped else "# (no viscous damping to remove)",
+            spin_zero="set group all omegax 0.0 omegay 0.0 omegaz 0.0" if damped else "# (no spin zeroing either)",
+            max_chunks=max(1, cfg.max_stage_steps // cfg.chunk_steps) + (cfg.approach_chunks if first else 0),
+            chunk_steps=cfg.steps(cfg.chunk_steps, p), rest_test=rest_test, stage_dir=stage_dir,
             atom_floats=" ".join([FLOAT] * 17),
             pair_columns=" ".join(f"c_pgl[{i}]" for i in range(1, PAIR_COLUMNS + 1)),
             pair_format=" ".join([FLOAT] * 6 + ["%.0f"] * 3 + [FLOAT] * 16),
@@ -152,9 +168,14 @@ def render(cfg: DemConfig, run_dir: Path) -> Path:
             wall_format=" ".join([FLOAT] * 6 + ["%.0f"] * 3 + [FLOAT] * 3),
             walls_print=walls_print, settle_steps=cfg.steps(cfg.settle_steps, p),
             servo_gentle=_set_gain(cfg, cfg.relax_kp(p), quoted=True),
-            servo_start=_set_gain(cfg, cfg.servo_kp if k == 0 else cfg.relax_kp(p)),
-            servo_hold=_set_gain(cfg, HOLD_KP),
+            servo_start=_set_gain(cfg, cfg.servo_kp if first else cfg.relax_kp(p)),
+            servo_hold=("# the servo keeps working while the snapshot is taken (snapshot = servo)"
+                        if cfg.snapshot == "servo" else _set_gain(cfg, HOLD_KP)),
         ))
+        if name == "prep":
+            stages.append(f"# ---- preparation done: friction {cfg.prep_friction_pp} -> {cfg.friction_pp} ----\n"
+                          + _friction_fix(cfg.friction_pp, cfg.friction_pw)
+                          + f'\nprint "HARNESS FRICTION {cfg.friction_pp}"')
     r_large = cfg.radius_m * cfg.size_ratio
     mono = cfg.size_ratio == 1.0
     seeds = cfg.liggghts_seeds
@@ -164,7 +185,8 @@ def render(cfg: DemConfig, run_dir: Path) -> Path:
         dom_lo=f"{-margin:.12e}", dom_hi=f"{L + margin:.12e}",
         skin=f"{0.4 * cfg.radius_m:.12e}",
         E=f"{cfg.youngs_modulus_pa:.12e}", nu=cfg.poisson_ratio, e=cfg.restitution,
-        mu_pp=cfg.friction_pp, mu_pw=cfg.friction_pw, dt=f"{cfg.timestep_s():.12e}",
+        friction=_friction_fix(cfg.friction_pp if cfg.prep_friction_pp is None else cfg.prep_friction_pp,
+                               cfg.friction_pw), dt=f"{cfg.timestep_s():.12e}",
         wall_fixes=wall_fixes, L=f"{L:.12e}", rho=cfg.density_kg_m3,
         seed1=seeds[0], seed2=seeds[1], seed3=seeds[2], seed4=seeds[3],
         r_small=f"{cfg.radius_m:.12e}", r_large=f"{r_large:.12e}",

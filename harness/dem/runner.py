@@ -30,6 +30,7 @@ from ..provenance import provenance
 from .assemble import assemble_stage, atom_force_mismatch
 from .config import DemConfig
 from .deck import DECK_NAME, WALLS, render, servo_walls, template_hash
+from .history import write_thermo
 
 log = logging.getLogger(__name__)
 
@@ -37,7 +38,8 @@ LIGGGHTS = os.environ.get("HARNESS_LIGGGHTS", "liggghts")
 INSTALL_HINT = ("install it with: apt-get update && apt-get install -y --no-install-recommends liggghts "
                 "(Debian's LIGGGHTS 3.8.0), or set HARNESS_LIGGGHTS to the binary")
 DEFAULT_CACHE = Path(os.environ.get("HARNESS_DEM_CACHE", Path.cwd() / "runs"))
-THERMO_FILE = "thermo.csv.gz"  # the run's thermo table (loading history), beside its stage datasets
+#: an attempt's thermo table (loading history), beside the stage datasets it made (harness.dem.history)
+THERMO_FILE = "thermo_attempt{attempt}.parquet"
 GLOBAL_TOL = 1e-6
 PARTICLE_TOL = 1e-5
 
@@ -78,6 +80,12 @@ def liggghts_available() -> bool:
         return False
 
 
+def stage_name(cfg: DemConfig, pressure_pa: float, variant: str | None = None) -> str:
+    """``<geometry>[_<variant>]_E<E>GPa_P<P>MPa``: the name of a run's stage dataset (as shipped)."""
+    parts = [cfg.geometry] + ([variant] if variant else [])
+    return "_".join(parts) + f"_E{cfg.youngs_modulus_pa / 1e9:g}GPa_P{pressure_pa / 1e6:g}MPa"
+
+
 def run_key(cfg: DemConfig) -> str:
     return cfg.key(template_hash(), liggghts_version())
 
@@ -114,26 +122,26 @@ def run_dem(cfg: DemConfig, *, cache_dir: Path = DEFAULT_CACHE, n_procs: int = 1
     plan += [cfg.with_(seed=cfg.seed + k) for k in range(1, max(1, max_attempts - 1))]
     for k, attempt_cfg in enumerate(plan[:max_attempts]):
         run_dir = folder / f"attempt{k}"
-        if run_dir.exists():
-            shutil.rmtree(run_dir)
         started = time.time()
-        render(attempt_cfg, run_dir)
-        _run_liggghts(run_dir, attempt_cfg, n_procs=n_procs, timeout_s=timeout_s, progress=progress)
-        datasets, reports, stage_reasons = _assemble(run_dir, attempt_cfg)
+        datasets, reports, stage_reasons = run_attempt(attempt_cfg, run_dir, n_procs=n_procs, timeout_s=timeout_s,
+                                                       progress=progress)
         attempts.append({"attempt": k, "seed": attempt_cfg.seed, "ke_tol": attempt_cfg.ke_tol,
                          "force_tol": attempt_cfg.force_tol, "wall_seconds": round(time.time() - started, 1),
                          "accepted_stages": [s for s, r in enumerate(stage_reasons) if r is None and s not in accepted],
                          "reasons": stage_reasons, "equilibrium": reports})
-        thermo = read_thermo(run_dir / "screen.log")
+        new = attempts[-1]["accepted_stages"]
+        if new:  # one thermo table per attempt, up to the last stage it contributes
+            last_step = max(datasets[s].meta["loading"]["dump_timestep"] for s in new)
+            thermo = read_thermo(run_dir / "screen.log")
+            write_thermo(thermo[thermo["Step"] <= last_step], folder / THERMO_FILE.format(attempt=k))
         for s, (ds, reason) in enumerate(zip(datasets, stage_reasons)):
             if s in accepted:
                 continue
             if reason is not None:
                 reasons[s] = f"attempt {k} (seed {attempt_cfg.seed}): {reason}"
                 continue
-            target = ds.replace(meta={**ds.meta, "attempts": attempts}).save(folder / f"stage{s}")
-            thermo[thermo["Step"] <= ds.meta["loading"]["dump_timestep"]].to_csv(target / THERMO_FILE, index=False)
-            accepted[s] = target
+            loading = {**ds.meta["loading"], "attempt": k, "thermo": "../" + THERMO_FILE.format(attempt=k)}
+            accepted[s] = ds.replace(meta={**ds.meta, "loading": loading, "attempts": attempts}).save(folder / f"stage{s}")
             reasons.pop(s, None)
         for s in range(len(datasets), len(cfg.pressures_pa)):
             if s not in accepted:
@@ -153,6 +161,17 @@ def run_dem(cfg: DemConfig, *, cache_dir: Path = DEFAULT_CACHE, n_procs: int = 1
     assert result is not None
     result.cached = False
     return result
+
+
+def run_attempt(cfg: DemConfig, run_dir: Path, *, n_procs: int = 1, timeout_s: float = 3600.0,
+                progress: bool = False) -> tuple[list[Dataset], list[dict], list[str | None]]:
+    """One attempt in a fresh ``run_dir``, no retry: every dumped stage's dataset, its
+    equilibrium figures, and why it is not accepted (None = accepted)."""
+    if run_dir.exists():
+        shutil.rmtree(run_dir)
+    render(cfg, run_dir)
+    _run_liggghts(run_dir, cfg, n_procs=n_procs, timeout_s=timeout_s, progress=progress)
+    return _assemble(run_dir, cfg)
 
 
 def _command(n_procs: int) -> list[str]:
@@ -187,8 +206,8 @@ def _run_liggghts(run_dir: Path, cfg: DemConfig, *, n_procs: int, timeout_s: flo
                     header = fields
                 elif header and len(fields) == len(header) and fields[0].isdigit():
                     bar.thermo(dict(zip(header, fields)))
-                elif line.startswith("HARNESS STAGE") and fields[3] == "START":
-                    bar.stage(int(fields[2]))
+                elif line.startswith("HARNESS STAGE") and fields[2].isdigit() and fields[3] in ("START", "DUMPED"):
+                    bar.stage(int(fields[2]), done=fields[3] == "DUMPED")
                 if time.time() - started > timeout_s:
                     proc.kill()
                     raise DemRunError(f"LIGGGHTS timed out after {timeout_s:.0f} s in {run_dir}; last lines:\n"
@@ -213,10 +232,11 @@ class _progress_bar:
                         disable=not enabled, leave=False)
         self.current = -1
 
-    def stage(self, k: int) -> None:
-        if self.current >= 0:
-            self.bar.update(1)
+    def stage(self, k: int, done: bool = False) -> None:
+        """Stage k started, or (``done``) was dumped: then the bar moves on by one."""
         self.current = k
+        if done:
+            self.bar.update(1)
 
     def thermo(self, row: dict) -> None:
         self.bar.set_postfix_str(f"stage {max(self.current, 0)} step {row.get('Step')} "
@@ -243,7 +263,7 @@ def _assemble(run_dir: Path, cfg: DemConfig) -> tuple[list[Dataset], list[dict],
         fields = dict(item.split("=", 1) for item in dumped[3:])
         walls = {name: float(v.split(",")[0]) for name, v in fields.items() if name in WALLS}
         meta = {
-            "name": None,
+            "name": stage_name(cfg, pressure),
             "materials": {"youngs_modulus_pa": cfg.youngs_modulus_pa, "poisson_ratio": cfg.poisson_ratio,
                           "density_kg_m3": cfg.density_kg_m3, "restitution": cfg.restitution,
                           "friction_pp": cfg.friction_pp, "friction_pw": cfg.friction_pw},
