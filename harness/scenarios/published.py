@@ -622,24 +622,47 @@ def _readings_cell(results: Path, reading_prefix: str, column: str) -> float | N
     return float(sel["f_e_mean"].iloc[0]) if len(sel) and pd.notna(sel["f_e_mean"].iloc[0]) else None
 
 
+def reading_assessment(results: Path, published: dict[str, Any]) -> list[dict[str, Any]]:
+    """Each reading of study_table09_readings: its f_e (%) in S1, N+S1 and N+S1+C, and whether it keeps
+    the cells where the paper and the spec agree (Table VII S and Table IX S1, method 3, j = 2)."""
+    agg = _read_csv(results / "study_table09_readings" / "aggregate.csv")
+    if agg is None or "reading" not in agg:
+        return []
+    vii, ix = published["table_VII"], published["table_IX"]
+    anchors = {"S1": vii["m3_j2"][vii["columns"].index("S_f_e")], "N+S1": ix["j2"][ix["columns"].index("S1_f_e")]}
+    out = []
+    for reading in dict.fromkeys(agg["reading"]):
+        cells = {c: _cell_value(results, "study_table09_readings", {"reading": reading, "error": c}, "f_e")
+                 for c in ("S1", "N+S1", "N+S1+C")}
+        keeps = None
+        if all(cells[c] for c in anchors):
+            keeps = all(verdict(anchors[c], 100 * cells[c][0], 100 * cells[c][1], "percent") == "agrees"
+                        for c in anchors)
+        out.append({"reading": reading, **{c: (100 * v[0] if v else None) for c, v in cells.items()},
+                    "keeps": keeps})
+    return out
+
+
 def cause(row: pd.Series, results: Path) -> str:
     """The measured cause of one difference, from results/ (or what is not yet known)."""
     t, r, c = row["table"], row["row"], row["column"]
     if t in ("Table IX", "Table X", "Table XI") and "C" in c.split("+") and c.split("+")[0].startswith("S"):
-        agg = _read_csv(results / "study_table09_readings" / "aggregate.csv")
-        if agg is None or "reading" not in agg:
+        readings = [x for x in reading_assessment(results, load_published()) if x["N+S1+C"] is not None]
+        if not readings:
             return "only the columns with both missing stresses and missing contacts differ; readings not run yet"
-        sub = agg[agg["error"] == "N+S1+C"]
-        spec = _readings_cell(results, "spec", "N+S1+C")
-        shuffled = _readings_cell(results, "reference", "N+S1+C")
-        others = sub[~sub["reading"].str.startswith(("spec", "reference"))]["f_e_mean"]
-        return (f"every column with both S and C differs and every other agrees: the paper's S x C interaction. "
-                f"No reading of what a missing contact costs (balance rows, stresses, order, averaging; "
-                f"study_table09_readings) moves N+S1+C from {100 * spec:.1f} % beyond "
-                f"{100 * others.min():.1f}-{100 * others.max():.1f} %; only corrupting the stresses themselves comes "
-                f"near the paper's size (stresses shuffled among the particles: {100 * shuffled:.1f} %); "
-                "cause not found" if spec is not None and
-                shuffled is not None and len(others) else "readings incomplete")
+        kept = [x for x in readings if x["keeps"] and not x["reading"].startswith("reference")]
+        broken = [x for x in readings if x["keeps"] is False and not x["reading"].startswith("reference")]
+        if not kept and not broken:
+            return ("every column with both S and C differs, every other agrees; the readings study ran without "
+                    "its S-only cells, so no reading is assessed yet")
+        text = ("every column with both S and C differs, every other agrees. Readings that keep the paper's S-only "
+                "cells give N+S1+C = " + (f"{min(x['N+S1+C'] for x in kept):.0f}-{max(x['N+S1+C'] for x in kept):.0f} %"
+                                          if kept else "—"))
+        if broken:
+            text += "; " + "; ".join(f"'{x['reading']}' reaches {x['N+S1+C']:.0f} % but gives S1 = {x['S1']:.1f} % "
+                                     f"and N+S1 = {x['N+S1']:.0f} %, against the paper's" for x in broken) + \
+                " 0 % and 34 %: rejected"
+        return text + " (study_table09_readings); cause not found"
     if t in ("Table VII", "Table VIII") and r.startswith("m1") and c == "C":
         return ("with one contact missing only f = 0 satisfies K_eq f = 0 exactly (our cell: every force 0); "
                 "the paper's value implies its solver met K_eq f = 0 only to a tolerance")
@@ -652,9 +675,12 @@ def cause(row: pd.Series, results: Path) -> str:
                 "are optimal, the paper's may not be (its method 1 moves with the origin, which only precision can do)")
     if t == "Table IV":
         return "a property of the DEM packing (table04, DEM protocol); not explained by an experiment here"
-    if t in ("Eq. 28", "Eq. 29"):
-        return ("the fitted value depends on the A range fitted (see the Eq. 28-29 readings) and the paper's Eq. 28 "
-                "disagrees with its own Tables VII-VIII noise cells")
+    if t == "Eq. 28":
+        return ("the slope depends on the A range fitted (Eq. 28-29 readings: f_e grows more slowly than A), and the "
+                "paper's Eq. 28 disagrees with its own Tables VII-VIII noise cells more than with ours")
+    if t == "Eq. 29":
+        return ("refitted on every A range of the Eq. 28-29 readings this coefficient hardly moves, so the range is not "
+                "the cause; not found")
     if t == "Table VI" and row["metric"] == "n_virtual":
         return "a property of the packing (our random packing has other near-contacts); the errors agree"
     return ""
@@ -764,14 +790,25 @@ def differences_markdown(results: Path, frame: pd.DataFrame, published: dict[str
             if tab:
                 cidx = {c: tab["columns"].index(f"{c}_f_e") for c in ("C", "S1+C", "S1+C+V") if f"{c}_f_e" in tab["columns"]}
                 out.append("| paper (Table IX, j = 2) | — | " + " | ".join(f"{tab['j2'][i]:g}" for i in cidx.values()) + " |")
-            spec = _cell_value(results, "study_table09_readings", {"reading": "spec (sections 7-8)", "error": "N+S1+C"}, "f_e")
-            out += ["", "None of the readings of what a missing contact costs (its columns only, also its "
-                    "particles' stresses, also their balance rows, stresses from the kept contacts only, virtual "
-                    "contacts before the deletion, f_e over the deleted contacts too) comes near the paper's "
-                    "82 %" + (f": N+S1+C stays at {100 * spec[0]:.0f} % under the spec's reading" if spec else "") +
-                    ". Only corrupting the stresses themselves (shuffled among the particles, last row) comes near that "
-                    "size. The spec's reading is kept; the paper's S+C cells stay listed as differences whose cause "
-                    "these experiments did not find.", ""]
+            assessed = reading_assessment(results, published)
+            kept = [x for x in assessed if x["keeps"] and not x["reading"].startswith("reference")]
+            broken = [x for x in assessed if x["keeps"] is False and not x["reading"].startswith("reference")]
+            vii, ix = published["table_VII"], published["table_IX"]
+            s_pub, ns_pub = vii["m3_j2"][vii["columns"].index("S_f_e")], ix["j2"][ix["columns"].index("S1_f_e")]
+            text = [f"A reading must keep the cells where the paper and the spec agree (S1 alone: {s_pub:g} % in "
+                    f"Table VII; N+S1: {ns_pub:g} % in Table IX)."]
+            if kept:
+                text.append(f"The readings that do ({', '.join(x['reading'] for x in kept)}) give N+S1+C = "
+                            f"{min(x['N+S1+C'] for x in kept):.0f}-{max(x['N+S1+C'] for x in kept):.0f} %.")
+            for x in broken:
+                text.append(f"'{x['reading']}' reaches N+S1+C = {x['N+S1+C']:.0f} %, but it also gives S1 = "
+                            f"{x['S1']:.1f} % and N+S1 = {x['N+S1']:.0f} %: the paper did not use it.")
+            if any(x["keeps"] is None for x in assessed):
+                text.append("(Readings without the S1 and N+S1 cells are not assessed.)")
+            text.append("Stresses shuffled among the particles (last row) show what corrupting the stresses costs. "
+                        "The spec's reading is kept; the paper's S-with-C cells stay listed as differences whose "
+                        "cause these experiments did not find.")
+            out += ["", " ".join(text), ""]
         else:
             out += ["*`study_table09_readings` not run yet (`harness run study_table09_readings`).*", ""]
     # Eqs. 28-29
