@@ -147,8 +147,16 @@ def markdown_table(header: list[str], rows: list[list[str]]) -> str:
     return "\n".join(lines) + "\n"
 
 
+def with_zeroed(metrics: list[str], agg: pd.DataFrame) -> list[str]:
+    """``metrics`` with zeroed_fraction right after theta_e_deg (theta_e leaves those contacts out)."""
+    if "theta_e_deg" not in metrics or "zeroed_fraction" in metrics or "zeroed_fraction_mean" not in agg.columns:
+        return list(metrics)
+    i = metrics.index("theta_e_deg") + 1
+    return [*metrics[:i], "zeroed_fraction", *metrics[i:]]
+
+
 def shown_metrics(scenario: Scenario, agg: pd.DataFrame) -> list[str]:
-    wanted = scenario.outputs.get("metrics") or ["f_e", "theta_e_deg"]
+    wanted = with_zeroed(scenario.outputs.get("metrics") or ["f_e", "theta_e_deg"], agg)
     return [m for m in wanted if f"{m}_mean" in agg.columns]
 
 
@@ -200,7 +208,8 @@ def pivot_markdown(agg: pd.DataFrame, scenario: Scenario) -> str | None:
     if not spec or agg.empty:
         return None
     rows_by, cols_by = list(spec.get("rows", [])), list(spec.get("columns", []))
-    metrics = [m for m in spec.get("metrics", shown_metrics(scenario, agg)) if f"{m}_mean" in agg.columns]
+    metrics = [m for m in with_zeroed(spec.get("metrics", shown_metrics(scenario, agg)), agg)
+               if f"{m}_mean" in agg.columns]
     if spec.get("layout") == "per_metric":
         return _per_metric_markdown(agg, scenario, rows_by, cols_by, metrics)
     col_keys = list(dict.fromkeys(tuple(r[c] for c in cols_by) for _, r in agg.iterrows())) if cols_by else [()]

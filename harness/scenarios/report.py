@@ -119,6 +119,8 @@ def scenario_section(s: Scenario, folder: Path, comparison: pd.DataFrame | None 
     shown = s.outputs.get("metrics") or ["f_e", "theta_e_deg"]
     if s.outputs.get("table", {}).get("metrics"):
         shown = s.outputs["table"]["metrics"]
+    if "theta_e_deg" in shown and "zeroed_fraction" not in shown:
+        shown = [*shown, "zeroed_fraction"]
     out += ["Metrics: " + "; ".join(f"`{m}`: {_meaning(m)}" for m in shown if _meaning(m)) + ".",
             AVERAGING, f"Full numbers: `{s.name}/aggregate.csv` (all metrics), `{s.name}/tidy.csv` (every point).", ""]
     if (folder / "figure.png").is_file():
