@@ -81,7 +81,7 @@ def test_every_published_cell_has_one_scenario_cell(name, table):
 
 
 def test_chain_append_composes_two_axes(tmp_path):
-    raw = {"title": "t", "dataset": "d",
+    raw = {"title": "t", "dataset": "uniaxial_E1GPa_P0.1MPa",
            "cases": {"row": [{"label": "plain"}, {"label": "moved", "chain_append": [{"step": "origin_shift"}]}],
                      "error": [{"label": "none", "chain": []},
                                {"label": "N", "chain": [{"step": "stress_noise", "scale": 1.0}]}]}}
