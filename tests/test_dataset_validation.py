@@ -350,3 +350,15 @@ def test_a_solve_that_explains_no_stress_names_the_convention():
     given = data.dataset.stress_pa
     assert vanishing_forces_problem(given, given) is None
     assert vanishing_forces_problem(given, 1e-3 * given) is not None
+
+
+def test_a_partly_tensile_packing_loads_with_a_loud_warning(copy, caplog):
+    def flip_some(f):
+        some = np.arange(len(f)) % 5 < 2  # 40 % of the particles in the other convention: ambiguous
+        for c in ("s11", "s22", "s33", "s23", "s13", "s12"):
+            f.loc[some, c] = -f.loc[some, c]
+    edit(copy, "particles", flip_some)
+    with caplog.at_level("WARNING", logger="harness.dataset_schema"):
+        Dataset.load(copy)
+    assert re.search(r"particles\.parquet: many stresses are tensile \(s11 \+ s22 \+ s33 > 0 for \d+ of \d+ "
+                     r"particles.*Check the sign convention", caplog.text), caplog.text
