@@ -3,15 +3,13 @@
 from __future__ import annotations
 
 import argparse
-import difflib
 import json
 from pathlib import Path
 
 from .dataset import Dataset
 from .errors import UserError
 
-REPO = Path(__file__).resolve().parents[1]
-SHIPPED = REPO / "datasets"
+from .readers import SHIPPED, read_dataset, resolve_dataset  # noqa: F401 -- resolve_dataset: kept importable here
 
 
 def dataset_info(ds: Dataset) -> dict:
@@ -63,24 +61,6 @@ def shipped_datasets(root: Path = SHIPPED) -> list[dict]:
         })
     return sorted(out, key=lambda r: (r["geometry"], r["n_particles"], r["size_ratio"], r["youngs_modulus_pa"],
                                       r["pressure_pa"], r["name"]))
-
-
-def resolve_dataset(name_or_path: str) -> Path:
-    """A dataset folder from a path or the name of a shipped dataset."""
-    path = Path(name_or_path)
-    if (path / "dataset.json").is_file():
-        return path
-    if (SHIPPED / name_or_path / "dataset.json").is_file():
-        return SHIPPED / name_or_path
-    stages = sorted(path.glob("stage*/dataset.json")) if path.is_dir() else []
-    if stages:  # a `harness dem run` folder: its datasets are its stages
-        raise UserError(f"{path} is a DEM run folder; its datasets are "
-                        + ", ".join(str(s.parent) for s in stages))
-    known = [d["name"] for d in shipped_datasets()]
-    close = difflib.get_close_matches(name_or_path, known, n=3, cutoff=0.6)
-    hint = f"did you mean {', '.join(close)}?" if close else f"e.g. {', '.join(known[:4])}"
-    raise UserError(f"{name_or_path}: not a dataset folder nor a shipped dataset name "
-                    f"(`harness dataset list` shows them; {hint})")
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -140,7 +120,7 @@ def _list(args: argparse.Namespace) -> int:
 
 
 def _info(args: argparse.Namespace) -> int:
-    info = dataset_info(Dataset.load(resolve_dataset(args.path)))
+    info = dataset_info(read_dataset(args.path))
     if args.json:
         print(json.dumps(info, indent=2))
     else:

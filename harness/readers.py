@@ -92,15 +92,23 @@ def read_liggghts_stage(path: str | Path) -> Dataset:
 
 
 def resolve_dataset(name_or_path: str | Path) -> Path:
-    """A dataset location from a path or the name of a shipped dataset."""
+    """A dataset location from a path (in any registered format) or a shipped dataset's name."""
+    import difflib
+
     path = Path(name_or_path)
     if path.exists() and any(_detects(e, path) for e in READERS.entries()):
         return path
     if _is_harness_folder(SHIPPED / str(name_or_path)):
         return SHIPPED / str(name_or_path)
-    names = ", ".join(sorted(p.name for p in SHIPPED.glob("*") if _is_harness_folder(p))[:6])
-    raise UserError(f"{name_or_path}: not a dataset folder nor a shipped dataset name "
-                    f"(`harness dataset list` shows them, e.g. {names})")
+    stages = sorted(path.glob("stage*/dataset.json")) if path.is_dir() else []
+    if stages:  # a `harness dem run` folder: its datasets are its stages
+        raise UserError(f"{path} is a DEM run folder; its datasets are "
+                        + ", ".join(str(s.parent) for s in stages))
+    known = sorted(p.name for p in SHIPPED.glob("*") if _is_harness_folder(p))
+    close = difflib.get_close_matches(str(name_or_path), known, n=3, cutoff=0.6)
+    hint = f"did you mean {', '.join(close)}?" if close else f"e.g. {', '.join(known[:4])}"
+    raise UserError(f"{name_or_path}: not a dataset folder ({', '.join(READERS.names())} formats) nor a shipped "
+                    f"dataset name (`harness dataset list` shows them; {hint})")
 
 
 def _detects(entry, path: Path) -> bool:

@@ -159,10 +159,12 @@ def test_cli_json_and_csv(packing, tmp_path, capsys):
                  "--out", str(out)])
     assert code == 0
     report = json.loads(capsys.readouterr().out)
-    for key in ("f_e", "theta_e", "sigma_e", "status", "solve_seconds", "objective_terms",
+    for key in ("f_e", "theta_e_deg", "zeroed_fraction", "metrics", "status", "solve_seconds", "objective_terms",
                 "n_equations", "n_unknowns"):
         assert key in report
-    assert len(report["sigma_e"]) == 6 and report["status"] == "optimal"
+    # every registered metric under its one name (the names of the scenario tables)
+    assert {f"sigma_e_{c}" for c in ("11", "22", "33", "23", "13", "12")} <= set(report["metrics"])
+    assert report["metrics"]["theta_e_deg"] == report["theta_e_deg"] and report["status"] == "optimal"
     import pandas as pd
 
     table = pd.read_csv(out)

@@ -72,11 +72,10 @@ def _clean(obj):
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..dataset_cli import resolve_dataset
     from ..perturbations import add_stress_noise
+    from ..readers import read_dataset
 
-    folder = Path(args.dataset)
-    ds = Dataset.load(folder if folder.is_dir() else resolve_dataset(args.dataset))
+    ds = read_dataset(args.dataset)
     if args.stress_noise:
         if args.stress_noise < 0:
             raise UserError("--stress-noise must be >= 0")

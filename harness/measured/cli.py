@@ -130,13 +130,12 @@ def run_infer(args: argparse.Namespace) -> int:
 def run_export(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from ..dataset import Dataset
-    from ..dataset_cli import resolve_dataset
     from ..perturbations import add_stress_noise, drop_stresses
+    from ..readers import read_dataset, resolve_dataset
     from .export import export_measured
 
     path = resolve_dataset(args.dataset)
-    ds = Dataset.load(path)
+    ds = read_dataset(path)
     if args.stress_noise:
         if args.stress_noise < 0:
             raise UserError("--stress-noise must be >= 0")
