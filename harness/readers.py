@@ -107,8 +107,8 @@ def resolve_dataset(name_or_path: str | Path) -> Path:
     known = sorted(p.name for p in SHIPPED.glob("*") if _is_harness_folder(p))
     close = difflib.get_close_matches(str(name_or_path), known, n=3, cutoff=0.6)
     hint = f"did you mean {', '.join(close)}?" if close else f"e.g. {', '.join(known[:4])}"
-    raise UserError(f"{name_or_path}: not a dataset folder ({', '.join(READERS.names())} formats) nor a shipped "
-                    f"dataset name (`harness dataset list` shows them; {hint})")
+    raise UserError(f"{name_or_path}: not a dataset folder nor a shipped dataset name (readable formats: "
+                    f"{', '.join(READERS.names())}; `harness dataset list` shows the shipped ones; {hint})")
 
 
 def _detects(entry, path: Path) -> bool:
