@@ -69,7 +69,11 @@ class Table:
 
     def fail(self, rows: np.ndarray, message: str | Callable[[int], str]) -> None:
         """Raise for the first row of a mask (or index array), counting the others."""
-        rows = np.flatnonzero(rows) if np.asarray(rows).dtype == bool else np.asarray(rows)
+        rows = np.asarray(rows)
+        if rows.dtype == bool:
+            if not rows.any():
+                return
+            rows = np.flatnonzero(rows)
         if len(rows):
             r = int(rows[0])
             more = f" (and {len(rows) - 1} more row{'s' if len(rows) > 2 else ''})" if len(rows) > 1 else ""
@@ -98,6 +102,8 @@ class Table:
             self.fail(np.ones(len(s), bool), f"column {column!r} holds true/false values, not numbers")
         if pd.api.types.is_numeric_dtype(s):
             values = s.to_numpy(float)
+            if np.isfinite(values).all():
+                return values
         else:
             txt = self.text(column)
             blank = txt.str.lower().isin(MISSING_WORDS).to_numpy()
