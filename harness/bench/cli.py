@@ -10,8 +10,6 @@ import os
 import sys
 from pathlib import Path
 
-from ..errors import UserError
-
 
 def register(sub: argparse._SubParsersAction) -> None:
     b = sub.add_parser(

@@ -20,27 +20,11 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
+from ..scenarios.point_result import decode_array  # noqa: E402
+from .labels import label, value_text  # noqa: E402
 from .regression_figure import regression_figure  # noqa: E402
 
 log = logging.getLogger(__name__)
-
-LABELS = {
-    "f_e": r"$f_e$", "theta_e_deg": r"$\theta_e$ (deg)", "pressure_pa": "applied stress P (Pa)",
-    "f_n_e": r"$f_{n,e}$", "A": r"$A = E\,10^{-4} / |\langle \mathrm{tr}\,\sigma \rangle|$",
-    "f_e_strong": r"$f_e$ ($|f_{GT}| > \langle|f_{GT}|\rangle$)",
-    "f_e_strong2": r"$f_e$ ($|f_{GT}| > 2\langle|f_{GT}|\rangle$)",
-    "f_se_norm": r"$f_{se}/\langle|f_{GT}|\rangle$", "fn_se_norm": r"$f_{n,se}/\langle|f_{GT}|\rangle$",
-    "f_e_norm": r"$f_{e,n}$", "theta_deg": r"$\theta_e^a$ (deg)", "f_gt_norm": r"$|f_{GT}|/\langle|f_{GT}|\rangle$",
-}
-
-
-def label(name: str) -> str:
-    if name.startswith("sigma_e_w_"):
-        return rf"$\sigma^e_{{{name[-2:]}}}$ (withheld particles)"
-    if name.startswith("sigma_e_"):
-        return rf"$\sigma^e_{{{name[-2:]}}}$"
-    return LABELS.get(name, name)
-
 
 def plot_scenario(scenario, tidy: pd.DataFrame, agg: pd.DataFrame, records, out_dir: Path) -> dict[str, Any]:
     """Draw the scenario's figure into out_dir/figure.{png,pdf}; return extra numbers."""
@@ -59,19 +43,25 @@ def plot_scenario(scenario, tidy: pd.DataFrame, agg: pd.DataFrame, records, out_
     return extras
 
 
+def _hue_list(hue) -> list[str]:
+    return [hue] if isinstance(hue, str) else list(hue or [])
+
+
+def _hue_text(hue: list[str], values) -> str:
+    """A legend entry: the hue columns' values with their units (``uniaxial, P = 0.1 MPa``)."""
+    return ", ".join(value_text(h, v) for h, v in zip(hue, values))
+
+
 def _hue_groups(frame: pd.DataFrame, hue) -> list[tuple[str, pd.DataFrame]]:
+    hue = _hue_list(hue)
     if not hue:
         return [("", frame)]
-    hue = [hue] if isinstance(hue, str) else list(hue)
-    return [(", ".join(_txt(v) for v in np.atleast_1d(k)), g) for k, g in frame.groupby(hue, sort=False)]
-
-
-def _txt(v) -> str:
-    return f"{v:g}" if isinstance(v, float) else str(v)
+    return [(_hue_text(hue, np.atleast_1d(k)), g) for k, g in frame.groupby(hue, sort=False)]
 
 
 def _panels(n: int, ncols: int | None = None):
-    ncols = ncols or min(n, 3)
+    """n panels on a grid of at most 3 columns with no empty cell left over where avoidable (4 -> 2 x 2)."""
+    ncols = ncols or int(np.ceil(n / np.ceil(n / 3)))
     nrows = int(np.ceil(n / ncols))
     fig, axes = plt.subplots(nrows, ncols, figsize=(4.2 * ncols, 3.4 * nrows), squeeze=False)
     for ax in axes.ravel()[n:]:
@@ -103,17 +93,17 @@ def _curve(opts, tidy, agg, records):
     return fig, {}
 
 
-def _arrays_by_hue(opts, records):
-    """Concatenate per-contact arrays over replicates (and cells) for each hue value."""
-    from ..scenarios.outputs import contact_arrays, dataset_meta
+def _arrays_by_hue(opts, tidy, records):
+    """Concatenate per-contact arrays over replicates (and cells) for each hue value.
 
-    hue = opts.get("hue")
-    hue = [hue] if isinstance(hue, str) else list(hue or [])
+    ``tidy`` has one row per record, in the same order (its labels and dataset columns name the hue)."""
+    hue = _hue_list(opts.get("hue"))
     groups: dict[str, list[dict[str, np.ndarray]]] = {}
-    for rec, arrays in contact_arrays(records):
-        info = {**dataset_meta(rec.point.dataset), **rec.point.labels}
-        key = ", ".join(_txt(info[h]) for h in hue)
-        groups.setdefault(key, []).append(arrays)
+    for rec, (_, row) in zip(records, tidy.iterrows()):
+        if not (rec.ok and rec.outcome.get("arrays")):
+            continue
+        arrays = {k: decode_array(v) for k, v in rec.outcome["arrays"].items()}
+        groups.setdefault(_hue_text(hue, [row[h] for h in hue]), []).append(arrays)
     return {k: {name: np.concatenate([a[name] for a in v]) for name in v[0]} for k, v in groups.items()}
 
 
@@ -123,7 +113,7 @@ def _binned(opts, tidy, agg, records):
     centres = 0.5 * (edges[1:] + edges[:-1])
     fig, axes = _panels(len(ys))
     extras = {}
-    for name, arr in _arrays_by_hue(opts, records).items():
+    for name, arr in _arrays_by_hue(opts, tidy, records).items():
         idx = np.digitize(arr["f_gt_norm"], edges) - 1
         valid = (idx >= 0) & (idx < len(centres))
         for ax, y in zip(axes, ys):
@@ -147,7 +137,7 @@ def _pdf(opts, tidy, agg, records):
     fig, axes = _panels(len(ys))
     extras: dict[str, dict[str, float]] = {}
     ranges = opts.get("ranges", {})
-    for name, arr in _arrays_by_hue(opts, records).items():
+    for name, arr in _arrays_by_hue(opts, tidy, records).items():
         for ax, y in zip(axes, ys):
             v = arr[y].astype(float)
             v = v[np.isfinite(v)]

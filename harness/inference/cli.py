@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
 from pathlib import Path
 
@@ -16,6 +15,7 @@ from ..errors import UserError
 from ..sign_convention import SignConventionError, vanishing_forces_problem
 from .api import InferenceSettings, infer
 from .problem import DEFAULT_LAMBDA
+from ..jsonable import jsonable
 
 
 def register(subparsers) -> None:
@@ -61,15 +61,6 @@ def _writable(path: Path) -> Path:
     return path
 
 
-def _clean(obj):
-    if isinstance(obj, dict):
-        return {k: _clean(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_clean(v) for v in obj]
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return None
-    return obj
-
 
 def run(args: argparse.Namespace) -> int:
     from ..perturbations import add_stress_noise
@@ -102,7 +93,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"harness infer: wrote {ds.n_contacts} contact forces (N, on p by q) to {args.out.resolve()}",
               file=sys.stderr)
     if args.json:
-        json.dump(_clean(summary), sys.stdout, indent=2)
+        json.dump(jsonable(summary), sys.stdout, indent=2)
         print()
     else:
         keys = ("status", "f_e", "theta_e", "solve_seconds", "n_equations", "n_unknowns")

@@ -79,7 +79,8 @@ def register(subparsers) -> None:
 def run_infer(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
-    from .outputs import _clean, write_outputs
+    from ..jsonable import jsonable
+    from .outputs import write_outputs
     from .reader import read_measured
     from .workflow import run_measured
 
@@ -100,7 +101,7 @@ def run_infer(args: argparse.Namespace) -> int:
     paths = write_outputs(res, out)
     summary = res.summary()
     if args.json:
-        print(json.dumps(_clean({**summary, "out": str(out)}), indent=2))
+        print(json.dumps(jsonable({**summary, "out": str(out)}), indent=2))
     else:
         def g(v):
             return "n/a" if v is None else f"{v:.3g}"

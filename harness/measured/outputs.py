@@ -12,6 +12,7 @@ import pandas as pd
 
 from ..dataset import STRESS_COLUMNS
 from .workflow import MeasuredResult
+from ..jsonable import jsonable
 
 #: force-class bin edges in units of the mean inferred force magnitude
 CLASS_EDGES = (0.0, 0.5, 1.0, 1.5, 2.0, 3.0, np.inf)
@@ -26,7 +27,7 @@ def write_outputs(res: MeasuredResult, out: str | Path) -> dict[str, Path]:
     force_table(res).to_csv(paths["forces"], index=False)
     stress_table(res).to_csv(paths["stresses"], index=False)
     paths["vtk"].write_text(vtk_polydata(res))
-    paths["estimate"].write_text(json.dumps(_clean(res.summary()), indent=2) + "\n")
+    paths["estimate"].write_text(json.dumps(jsonable(res.summary()), indent=2) + "\n")
     figs = write_figures(res, out)
     paths.update(figs)
     paths["report"].write_text(report_markdown(res, figs))
@@ -143,8 +144,9 @@ def write_figures(res: MeasuredResult, out: Path) -> dict[str, Path]:
     ax.add_collection(coll)
     lo, hi = segs.reshape(-1, 3).min(axis=0), segs.reshape(-1, 3).max(axis=0)
     ax.set_xlim(lo[0], hi[0]); ax.set_ylim(lo[1], hi[1]); ax.set_zlim(lo[2], hi[2])
-    ax.set_xlabel(f"x ({unit})"); ax.set_ylabel(f"y ({unit})"); ax.set_zlabel(f"z ({unit})")
-    fig.colorbar(coll, ax=ax, shrink=0.7, label=r"$|f| / \langle |f| \rangle$ (inferred)")
+    ax.set_xlabel(f"x ({unit})"); ax.set_ylabel(f"y ({unit})")
+    ax.set_zlabel(f"z ({unit})", labelpad=12)  # clear of the z tick labels
+    fig.colorbar(coll, ax=ax, shrink=0.7, pad=0.12, label=r"$|f| / \langle |f| \rangle$ (inferred)")
     ax.set_title(f"inferred force network ({ds.n_contacts} contacts, <|f|> = {mean:.3g} N)", fontsize=9)
     paths = {"force_network_png": out / "force_network.png"}
     fig.tight_layout()
@@ -228,17 +230,3 @@ def report_markdown(res: MeasuredResult, figs: dict[str, Path]) -> str:
             "- `force_network.vtk`: ParaView (legacy VTK PolyData) lines with the forces as cell data",
             "- `estimate.json`: every number above", ""]
     return "\n".join(out)
-
-
-def _clean(obj):
-    if isinstance(obj, dict):
-        return {k: _clean(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_clean(v) for v in obj]
-    if isinstance(obj, (np.floating, float)):
-        return float(obj) if math.isfinite(obj) else None
-    if isinstance(obj, np.integer):
-        return int(obj)
-    if isinstance(obj, np.bool_):
-        return bool(obj)
-    return obj

@@ -29,7 +29,6 @@ import numpy as np
 
 from ..perturbations import chain_draws
 from ..registry import METHODS, METRICS, PERTURBATIONS, SOLVERS, code_hash
-from .point_result import decode_array, encode_array  # noqa: F401 -- entries store arrays in this form
 
 log = logging.getLogger(__name__)
 

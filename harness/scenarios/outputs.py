@@ -24,7 +24,7 @@ import pandas as pd
 from scipy import stats
 
 from ..provenance import provenance
-from .cache import decode_array
+from .point_result import decode_array
 from .runner import PointRecord, RunSummary
 from .spec import Scenario
 

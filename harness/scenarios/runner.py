@@ -22,7 +22,8 @@ from pathlib import Path
 from typing import Any
 
 from ..atomic import KeyLock
-from .cache import PointCache, decode_array, encode_array, key_material, metrics_code_hash, point_key
+from .cache import PointCache, key_material, metrics_code_hash, point_key
+from .point_result import decode_array, encode_array
 from .evaluate import canonical_settings, run_point
 from .executors import execute
 from .spec import Point
