@@ -11,6 +11,7 @@ infers again and measures the errors, per replicate and per contact.
 from __future__ import annotations
 
 import logging
+import warnings
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
@@ -130,10 +131,13 @@ def monte_carlo(ds: Dataset, forces_n: np.ndarray, noise_sd_pa: tuple[float, flo
                         "theta_e_deg_sd": float(np.nanstd(v[:, 1], ddof=1)) if n_ok > 1 else float("nan"),
                         "n_contacts": int(v[0, 2])}
     diff = mags - mag_true
+    with warnings.catch_warnings():  # a contact with no direction in any replicate keeps a NaN spread
+        warnings.simplefilter("ignore", RuntimeWarning)
+        direction_sd, angle_mean = np.sqrt(np.nanmean(angles**2, axis=0)), np.nanmean(angles, axis=0)
     return MonteCarloEstimate(
         replicates=replicates, seed=seed, n_failed=replicates - n_ok, statuses=statuses, per_class=per_class,
         magnitude_sd_n=mags.std(axis=0, ddof=1) if n_ok > 1 else np.zeros(ds.n_contacts),
         magnitude_bias_n=diff.mean(axis=0), magnitude_rmse_n=np.sqrt((diff**2).mean(axis=0)),
-        direction_sd_deg=np.sqrt(np.nanmean(angles**2, axis=0)), angle_mean_deg=np.nanmean(angles, axis=0),
+        direction_sd_deg=direction_sd, angle_mean_deg=angle_mean,
         A_synthetic=A_syn,
     )
