@@ -75,6 +75,14 @@ class Dataset:
     def is_wall_contact(self) -> np.ndarray:
         return self.contact_q == WALL
 
+    def contact_bodies(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Per contact: the id of particle p, the id of q (-1 for a wall) and the wall's
+        name ("" for a pair contact): how contacts name their bodies in every table."""
+        wall = self.is_wall_contact
+        names = np.array(tuple(self.wall_name) + ("",), dtype=object)
+        q = np.where(wall, -1, self.particle_id[np.where(wall, 0, self.contact_q)])
+        return self.particle_id[self.contact_p], q, names[np.where(wall, self.contact_wall, -1)]
+
     @property
     def virtual_mask(self) -> np.ndarray:
         """(N_c,) True for virtual (over-detected) contacts."""
@@ -130,13 +138,10 @@ class Dataset:
         )
         for k, name in enumerate(STRESS_COLUMNS):
             particles[name] = self.stress_pa[:, k]
-        wall = self.is_wall_contact
-        names = np.array(self.wall_name + ("",), dtype=object)
+        p_ids, q_ids, wall_names = self.contact_bodies()
         contacts = pd.DataFrame(
             {
-                "p": self.particle_id[self.contact_p],
-                "q": np.where(wall, -1, self.particle_id[np.where(wall, 0, self.contact_q)]),
-                "wall": names[np.where(wall, self.contact_wall, -1)],
+                "p": p_ids, "q": q_ids, "wall": wall_names,
                 "x": self.contact_point_m[:, 0], "y": self.contact_point_m[:, 1],
                 "z": self.contact_point_m[:, 2],
                 "nx": self.contact_normal[:, 0], "ny": self.contact_normal[:, 1],

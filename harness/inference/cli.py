@@ -45,12 +45,8 @@ def register(subparsers) -> None:
 def forces_table(ds: Dataset, forces_n: np.ndarray) -> pd.DataFrame:
     """One row per contact: ``contact`` (row of contacts.parquet), ``p``, ``q`` (-1 for a wall),
     ``wall`` (its name, empty for a pair) and the force on p by q, ``fx fy fz`` (N)."""
-    wall = ds.is_wall_contact
-    names = np.array(tuple(ds.wall_name) + ("",), dtype=object)
-    return pd.DataFrame({"contact": np.arange(ds.n_contacts),
-                         "p": ds.particle_id[ds.contact_p],
-                         "q": np.where(wall, -1, ds.particle_id[np.where(wall, 0, ds.contact_q)]),
-                         "wall": names[np.where(wall, ds.contact_wall, -1)],
+    p, q, walls = ds.contact_bodies()
+    return pd.DataFrame({"contact": np.arange(ds.n_contacts), "p": p, "q": q, "wall": walls,
                          "fx": forces_n[:, 0], "fy": forces_n[:, 1], "fz": forces_n[:, 2]})
 
 

@@ -46,11 +46,10 @@ def export_measured(ds: Dataset, folder: str | Path, *, fmt: str = "csv", length
     wall = ds.is_wall_contact
     mu_pp = float(materials.get("friction_pp", _mode(ds.contact_friction[~wall], 0.0)))
     mu_pw = float(materials.get("friction_pw", _mode(ds.contact_friction[wall], 0.0)))
-    names = np.array(list(ds.wall_name) + [""], dtype=object)
-    body2 = np.where(wall, names[np.where(wall, ds.contact_wall, -1)],
-                     ds.particle_id[np.where(wall, 0, ds.contact_q)].astype(str).astype(object))
+    p_ids, q_ids, wall_names = ds.contact_bodies()
+    body2 = np.where(wall, wall_names, q_ids.astype(str).astype(object))
     contacts = pd.DataFrame({
-        "id": np.arange(1, ds.n_contacts + 1), "body1": ds.particle_id[ds.contact_p], "body2": body2,
+        "id": np.arange(1, ds.n_contacts + 1), "body1": p_ids, "body2": body2,
         "x": ds.contact_point_m[:, 0] / L, "y": ds.contact_point_m[:, 1] / L, "z": ds.contact_point_m[:, 2] / L,
         "nx": ds.contact_normal[:, 0], "ny": ds.contact_normal[:, 1], "nz": ds.contact_normal[:, 2],
     })

@@ -38,12 +38,11 @@ def force_table(res: MeasuredResult) -> pd.DataFrame:
     """One row per contact: the force on `particle` by `other` (N) and its Monte-Carlo spread."""
     ds, f = res.data.dataset, res.forces_n
     wall = ds.is_wall_contact
-    names = np.array(list(ds.wall_name) + [""], dtype=object)
-    other = np.where(wall, names[np.where(wall, ds.contact_wall, -1)],
-                     ds.particle_id[np.where(wall, 0, ds.contact_q)].astype(str).astype(object))
+    p_ids, q_ids, wall_names = ds.contact_bodies()
+    other = np.where(wall, wall_names, q_ids.astype(str).astype(object))
     mag = np.linalg.norm(f, axis=1)
     fn = np.einsum("ij,ij->i", f, ds.contact_normal)
-    table = pd.DataFrame({"id": res.data.contact_ids, "particle": ds.particle_id[ds.contact_p], "other": other,
+    table = pd.DataFrame({"id": res.data.contact_ids, "particle": p_ids, "other": other,
                           "fx": f[:, 0], "fy": f[:, 1], "fz": f[:, 2], "magnitude": mag, "normal": fn,
                           "tangential": np.sqrt(np.clip(mag**2 - fn**2, 0, None)),
                           "magnitude_over_mean": mag / mag.mean() if mag.mean() > 0 else np.nan})
