@@ -20,6 +20,7 @@ from ..conventions import von_mises
 from ..dataset import Dataset
 from ..readers import SHIPPED
 from ..dem.history import thermo_of
+from ..dem.protocols import TABLE_IV, paper_table_iv
 from ..equilibrium import COORDINATION_DEFINITION, contacts_per_particle
 from ..errors import UserError
 from ..provenance import provenance
@@ -44,6 +45,8 @@ def _load(name: str, root: Path) -> Dataset:
 
 
 def table04(root: Path = SHIPPED) -> pd.DataFrame:
+    """Table IV of the shipped base states, with the paper's values (``paper_*``) beside them."""
+    paper = paper_table_iv()
     rows = []
     for geometry in GEOMETRIES:
         for p in BASE_PRESSURES_MPA:
@@ -59,6 +62,7 @@ def table04(root: Path = SHIPPED) -> pd.DataFrame:
                 "mean_coordination": float(counts.mean()),
                 "mean_coordination_non_rattlers": float(counts[counts >= 2].mean()),
                 "n_rattlers": int(np.count_nonzero(counts < 2)),
+                **{f"paper_{k}": v for k, v in zip(TABLE_IV, paper[(geometry, p * 1e6)])},
             })
     return pd.DataFrame(rows)
 
@@ -116,10 +120,14 @@ def run(name: str, out_dir: Path, root: Path = SHIPPED) -> None:
     if name == "table04":
         table = table04(root)
         table.to_csv(out_dir / "table04.csv", index=False)
-        shown = table[["geometry", "pressure_mpa", "std_normalised_force", "std_normalised_von_mises",
-                       "mean_coordination", "mean_coordination_non_rattlers", "n_rattlers"]]
+        shown = table[["geometry", "pressure_mpa", "std_normalised_force", "paper_std_normalised_force",
+                       "std_normalised_von_mises", "paper_std_normalised_von_mises", "mean_coordination",
+                       "paper_mean_coordination", "mean_coordination_non_rattlers", "n_rattlers"]]
         (out_dir / "table04.md").write_text(
             shown.to_markdown(index=False, floatfmt=".3f") + "\n\n"
+            "paper_*: the paper's Table IV. Our packings use the default protocol (loading in stages, "
+            "weak viscous damping until at rest); the preparation protocols tried to explain the gap, and "
+            "why the default stays, are in results/dem_protocols/README.md.\n\n"
             f"Force: |f_GT| / <|f_GT|> over all contacts (pair and wall). Von Mises stress of the ground-truth "
             f"particle stresses / its mean over all particles. Coordination: {COORDINATION_DEFINITION}; "
             "the non-rattler column averages over particles with >= 2 contacts.\n")

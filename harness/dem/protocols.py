@@ -19,10 +19,10 @@ import numpy as np
 
 from ..conventions import von_mises
 from ..dataset import Dataset
-from ..equilibrium import contacts_per_particle
+from ..equilibrium import contacts_per_particle, equilibrium_report
 from ..io.liggghts_log import read_markers, read_thermo
 from .config import GEOMETRIES, DemConfig
-from .runner import GLOBAL_TOL, PARTICLE_TOL, run_attempt, run_key
+from .runner import GLOBAL_TOL, PARTICLE_TOL, DemRunError, _assemble, run_attempt, run_key
 
 log = logging.getLogger(__name__)
 
@@ -105,15 +105,33 @@ def noise_errors(ds: Dataset, seeds: list[int], scale: float = 1.0) -> dict[str,
 
 
 def run_one(cfg: DemConfig, cache_dir: Path, *, n_procs: int = 1, timeout_s: float = 7200.0,
-            noise_seeds: list[int] = (0, 1, 2)) -> dict[str, Any]:
-    """One LIGGGHTS run of a protocol (cached): per stage, Table IV, equilibrium, cost, f_e and theta_e."""
+            noise_seeds: list[int] = (0, 1, 2), stopped_only: bool = False) -> dict[str, Any]:
+    """One LIGGGHTS run of a protocol (cached): per stage, Table IV, equilibrium, cost, f_e and theta_e.
+
+    A run that LIGGGHTS did not finish (an error, the timeout, or stopped by hand) keeps the
+    stages it dumped, with the reason in ``stopped``. ``stopped_only``: run no LIGGGHTS, and
+    report such a run's folder as it is (or raise DemRunError when there is none)."""
     folder = cache_dir / run_key(cfg)
     done = folder / STUDY_FILE
     if done.is_file():
         return json.loads(done.read_text())
     started = time.time()
     run_dir = folder / "attempt0"
-    datasets, reports, reasons = run_attempt(cfg, run_dir, n_procs=n_procs, timeout_s=timeout_s)
+    stopped = None
+    if stopped_only:
+        if not (run_dir / "screen.log").is_file():
+            raise DemRunError(f"{run_dir}: no run to report")
+        stopped = "stopped before the end (the study was reported with what it had dumped)"
+    else:
+        try:
+            datasets, reports, reasons = run_attempt(cfg, run_dir, n_procs=n_procs, timeout_s=timeout_s)
+        except DemRunError as err:
+            stopped = str(err).splitlines()[0]
+    if stopped is not None:
+        datasets, reports, reasons = _assemble(run_dir, cfg)
+        last = _settled_unmarked(run_dir, cfg, len(datasets))
+        if last is not None:
+            datasets, reports, reasons = datasets + [last[0]], reports + [last[1]], reasons + [last[2]]
     thermo = read_thermo(run_dir / "screen.log")
     markers = read_markers(run_dir / "screen.log")
     stages = []
@@ -129,7 +147,7 @@ def run_one(cfg: DemConfig, cache_dir: Path, *, n_procs: int = 1, timeout_s: flo
             row.update(noise_errors(ds, list(noise_seeds)))
         stages.append(row)
         previous_step = step
-    result = {"config": cfg.to_dict(), "run_key": run_key(cfg), "folder": str(folder),
+    result = {"config": cfg.to_dict(), "run_key": run_key(cfg), "folder": str(folder), "stopped": stopped,
               "wall_seconds": round(time.time() - started, 1), "total_steps": int(thermo["Step"].max()),
               "global_tol": GLOBAL_TOL, "particle_tol": PARTICLE_TOL,
               "not_dumped": [f"stage {k}" for k in range(len(datasets), len(cfg.pressures_pa))],
@@ -139,22 +157,52 @@ def run_one(cfg: DemConfig, cache_dir: Path, *, n_procs: int = 1, timeout_s: flo
     return result
 
 
-def _task(task: tuple[str, str, int, int, str, int]) -> dict[str, Any]:
-    """Executor entry point: (protocol, geometry, seed, run index, cache dir, MPI ranks)."""
-    name, geometry, seed, index, cache, n_procs = task
+def _settled_unmarked(run_dir: Path, cfg: DemConfig, k: int) -> tuple[Dataset, dict, str | None] | None:
+    """Stage ``k`` of a stopped run whose settling run wrote both of its dump frames but whose
+    DUMPED line (with the wall positions) was never printed: assembled with the wall levels read
+    from the points of its wall contacts (which lie on the wall planes); None when incomplete."""
+    from ..io.liggghts_dump import read_last_frame
+    from .assemble import assemble_stage
+    from .deck import WALLS, servo_walls, wall
+
+    stage = run_dir / f"stage{k}"
+    if k >= len(cfg.pressures_pa) or not (stage / "walls.dump").is_file() or \
+            (stage / "walls.dump").read_text().count("ITEM: TIMESTEP") < 2:
+        return None
+    frame = read_last_frame(stage / "walls.dump")
+    mesh = frame.column("c_wgl[7]").astype(int)
+    points = frame.columns_of("c_wgl[1]", "c_wgl[2]", "c_wgl[3]")
+    walls = {n: float(np.median(points[mesh == WALLS.index(n), wall(n).axis])) for n in servo_walls(cfg.geometry)}
+    meta = {"materials": {"youngs_modulus_pa": cfg.youngs_modulus_pa}, "provenance": {"dem_config": cfg.to_dict()},
+            "loading": {"geometry": cfg.geometry, "pressure_pa": cfg.pressures_pa[k], "stage": k,
+                        "wall_positions_m": walls, "wall_positions_from": "wall contact points (no DUMPED line)"}}
+    ds = assemble_stage(stage, cfg, walls, meta)
+    report = {**equilibrium_report(ds).to_dict(), "relaxed_in_deck": None}
+    ok = report["equilibrium_residual"] <= GLOBAL_TOL and report["max_force_residual"] <= PARTICLE_TOL
+    reason = None if ok else f"stage {k} not at rest: |K_eq f|/|K_st f| = {report['equilibrium_residual']:.2e}"
+    return ds.replace(meta={**ds.meta, "equilibrium": report}), report, reason
+
+
+def _task(task: tuple) -> dict[str, Any]:
+    """Executor entry point: (protocol, geometry, seed, run index, cache dir, MPI ranks[, stopped only])."""
+    name, geometry, seed, index, cache, n_procs, *rest = task
     cfg = configs(protocol(name), geometry, seed)[index]
     try:
         return {"ok": True, "protocol": name, "geometry": geometry, "seed": seed,
-                **run_one(cfg, Path(cache), n_procs=n_procs)}
+                **run_one(cfg, Path(cache), n_procs=n_procs, stopped_only=bool(rest and rest[0]))}
     except Exception as err:  # noqa: BLE001 -- one failing run is a finding, not the end of the study
         log.warning("%s %s seed %d: %s", name, geometry, seed, err)
         return {"ok": False, "protocol": name, "geometry": geometry, "seed": seed,
                 "error": f"{type(err).__name__}: {err}"}
 
 
-def _cached(task: tuple) -> bool:
-    name, geometry, seed, index, cache, _ = task
-    return (Path(cache) / run_key(configs(protocol(name), geometry, seed)[index]) / STUDY_FILE).is_file()
+def _cached(task: tuple) -> str | None:
+    """"done" (a finished study run), "stopped" (a run folder LIGGGHTS left unfinished) or None."""
+    name, geometry, seed, index, cache = task[:5]
+    folder = Path(cache) / run_key(configs(protocol(name), geometry, seed)[index])
+    if (folder / STUDY_FILE).is_file():
+        return "done"
+    return "stopped" if (folder / "attempt0" / "screen.log").is_file() else None
 
 
 def study_tasks(names: list[str], geometries: list[str], seeds: list[int], cache_dir: Path,
@@ -290,6 +338,11 @@ def write_report(frame: "pd.DataFrame", runs: list[dict[str, Any]], out_dir: Pat
         lines.append(f"| {r['protocol']} | {r['geometry']} | {r['f_e']:.3f} ± {r['f_e_sd']:.3f} | "
                      f"{r['theta_e_deg']:.2f} ± {r['theta_e_sd']:.2f} |")
     failed = [r for r in runs if not r.get("ok")]
+    stopped = [r for r in runs if r.get("ok") and r.get("stopped")]
+    if stopped:
+        lines += ["", "## Runs LIGGGHTS did not finish (their dumped stages are above)", ""]
+        lines += [f"- {r['protocol']} {r['geometry']} seed {r['seed']}: {len(r['stages'])} of "
+                  f"{len(r['config']['pressures_pa'])} stages dumped; {r['stopped']}" for r in stopped]
     if failed:
         lines += ["", "## Runs that did not finish", ""]
         lines += [f"- {r.get('protocol')} {r.get('geometry')} seed {r.get('seed')} {r.get('pressures_mpa', '')}: "
@@ -325,7 +378,7 @@ def run_study(names: list[str], geometries: list[str], seeds: list[int], *, cach
             runs.append({"ok": False, "protocol": name, "geometry": geometry, "seed": seed,
                          "pressures_mpa": [p / 1e6 for p in configs(protocol(name), geometry, seed)[index].pressures_pa],
                          "error": "not run (no cached result; the study was reported with --cached-only)"})
-        tasks = [t for t in tasks if _cached(t)]
+        tasks = [(*t, _cached(t) == "stopped") for t in tasks if _cached(t)]
     bar = tqdm(total=len(tasks), desc="DEM protocol runs", disable=not progress)
     for _, result in execute(_task, tasks, executor=executor, jobs=jobs, scheduler=scheduler):
         runs.append(result)
