@@ -831,14 +831,20 @@ def differences_markdown(results: Path, frame: pd.DataFrame, published: dict[str
                                     for c in ("no error", "N: stress noise")))
         lines.append(f"{geo}, f_e with no error / with noise: as given {texts[0]}, in micrometres {texts[1]}, "
                      f"origin at -1 km {texts[2]}")
-        if len(vals) == 6:
-            invariant.append(all(abs(vals[(r, c)] - vals[("method 1", c)]) <= 0.5
-                                 for r in rows_m1[1:] for c in ("no error", "N: stress noise")))
+        for r in rows_m1[1:]:
+            for c in ("no error", "N: stress noise"):
+                if (r, c) in vals and ("method 1", c) in vals:
+                    invariant.append(abs(vals[(r, c)] - vals[("method 1", c)]) <= 0.5)
     if invariant and all(invariant):
-        verdict_text = (f"Ours are invariant to 0.5 percentage point, so the paper's method 1 rows ({_paper_m1(published)}) "
-                        "measure its solver's precision, not the method")
+        verdict_text = (f"In the {len(invariant)} pairs where both solves are optimal, the changed row equals the "
+                        f"as-given one to 0.5 percentage point, so the paper's method 1 rows ({_paper_m1(published)}) "
+                        "measure its solver's precision, not the method; the pairs still shown as not optimal are "
+                        "the solver's, not the method's, to settle")
+    elif invariant:
+        verdict_text = (f"{invariant.count(False)} of {len(invariant)} optimal pairs differ by more than 0.5 "
+                        "percentage point: this contradicts the invariance and needs a look")
     else:
-        verdict_text = ("Until every one of these cells is an optimal solve the measurement does not settle it; the paper's "
+        verdict_text = ("Until these cells are optimal solves the measurement does not settle it; the paper's "
                         f"method 1 rows ({_paper_m1(published)}) can only differ from the as-given row through "
                         "precision")
     out += ["### Tables VII-VIII: unit change and origin shift", "",
