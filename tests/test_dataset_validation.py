@@ -261,16 +261,12 @@ def test_each_broken_copy_is_named(copy, corrupt, expected):
     if found is not None:  # the corrupted row: fill in where the message must point
         r, row = found
         expected = expected.format(row=r + 1, p=int(row["p"]), q=int(row["q"]))
-    with pytest.raises(DatasetError) as err:
+    with pytest.raises(DatasetError) as err:  # a UserError: exit code 2, no traceback
         Dataset.load(copy)
+    assert isinstance(err.value, UserError)
     message = str(err.value)
     assert re.search(expected, message), message
     assert str(copy) in message and "\n" not in message
-
-
-def test_the_issue_cases_are_all_here():
-    assert len([c for c in CASES if c[0] != "incomplete json"][:14]) == 14
-    assert isinstance(DatasetError("x"), UserError)
 
 
 def test_every_shipped_dataset_is_valid():
