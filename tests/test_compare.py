@@ -183,11 +183,12 @@ def test_spread_free_cells_are_judged_against_the_absolute_floor(tmp_path):
 
 
 def test_missing_cells_and_metrics_are_regressions(tmp_path):
-    _write(tmp_path / "b", pd.concat([_frame(0.1, 0.01), _frame(0.2, 0.01).assign(x=2.0)]))
-    _write(tmp_path / "f", _frame(0.1, 0.01).drop(columns=["n_contacts_mean", "n_contacts_sd"]))
+    _write(tmp_path / "b", pd.concat([_frame(0.1, 0.01).assign(n_replicates=3), _frame(0.2, 0.01).assign(x=2.0)]))
+    _write(tmp_path / "f", _frame(0.1, 0.01).assign(n_replicates=2).drop(columns=["n_contacts_mean", "n_contacts_sd"]))
     cmp = compare_results(tmp_path / "b", tmp_path / "f", ["s"])
     assert cmp.regression and not cmp.moves
     assert any("x=2.0" in m for m in cmp.missing) and any("metric n_contacts missing" in m for m in cmp.missing)
+    assert any("2 of 3 replicates" in m for m in cmp.missing)  # a point failed: its cell has fewer replicates
     with pytest.raises(UserError, match="nothing to compare"):
         compare_results(tmp_path / "b", tmp_path / "f", ["nosuch"])
 

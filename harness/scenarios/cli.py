@@ -150,17 +150,13 @@ class _Progress:
             self.bar.close()
 
 
-class _TimingCache(PointCache):
-    """Stores what it computes but serves nothing: every point is computed (and timed) in this run."""
-
-    def get(self, key: str, need_arrays: bool = False):
-        return None
-
-
-def execute_run(scenarios: list[Scenario], results_dir: Path, args, *, timed: bool = False) -> tuple[int, object]:
-    """Run the scenarios into results_dir with a progress bar; ``timed``: compute every point now."""
-    folder = None if args.no_cache else cache_dir(args.cache_dir)
-    cache = _TimingCache(folder) if timed else PointCache(folder)
+def execute_run(scenarios: list[Scenario], results_dir: Path, args, *, cache_folder: Path | None = None,
+                where: str | None = None) -> tuple[int, object]:
+    """Run the scenarios into results_dir with a progress bar. ``cache_folder``: use this point cache
+    instead of the user's (an empty one computes, and so times, every point in this run);
+    ``where``: how the message names results_dir (default: its path)."""
+    folder = cache_folder or (None if args.no_cache else cache_dir(args.cache_dir))
+    cache = PointCache(folder)
     progress = _Progress(not args.no_progress)
     try:
         regen = run_scenarios(scenarios, results_dir, cache, executor=args.executor, jobs=args.jobs,
@@ -171,7 +167,7 @@ def execute_run(scenarios: list[Scenario], results_dir: Path, args, *, timed: bo
         print(f"skipped {name}: {reason}", file=sys.stderr)
     summary = regen.summary
     n_fail = len(summary.failures) if summary else 0
-    print(f"wrote {len(regen.written)} scenario(s) to {results_dir} in {regen.wall_s:.1f} s"
+    print(f"wrote {len(regen.written)} scenario(s) to {where or results_dir} in {regen.wall_s:.1f} s"
           + (f"; {summary.n_computed} point(s) computed, {summary.n_cached} from cache" if summary else "")
           + (f"; {n_fail} FAILED" if n_fail else ""), file=sys.stderr)
     if summary:
@@ -269,7 +265,9 @@ def _compare(args) -> int:
         if timed:  # the unchanged settings in the same pool, so both are timed under the same load
             reference = [load_scenario(s.path) for s in scenarios]
             run_list = scenarios + [dataclasses.replace(s, name=s.name + suffix) for s in reference]
-        execute_run(run_list, fresh, args, timed=timed)
+        # timed: an empty point cache of its own, so that every point is computed (and timed) now
+        execute_run(run_list, fresh, args, cache_folder=fresh / ".points" if timed else None,
+                    where="a temporary folder (removed after the comparison)")
         cmp = compare_results(baseline, fresh, [s.name for s in scenarios], metrics=args.metrics, k=args.k,
                               rtol=args.rtol)
         cmp.missing += [f"{n}: no scenario file in {args.scenarios_dir}" for n in missing_files]

@@ -181,6 +181,9 @@ def _cells(name: str, base: pd.DataFrame, fresh: pd.DataFrame, metrics: list[str
         frow = f.loc[cell]
         if isinstance(frow, pd.DataFrame):
             frow = frow.iloc[0]
+        n_base, n_fresh = (int(r.get("n_replicates", 0) or 0) for r in (row, frow))
+        if n_fresh < n_base:  # failed (or non-optimal) points left the fresh means
+            missing.append(f"{name}: [{label}] {n_fresh} of {n_base} replicates in the fresh results")
         absent = [m for m in metrics if f"{m}_mean" in row.index and f"{m}_mean" not in frow.index]
         missing += [f"{name}: [{label}] metric {m} missing from the fresh results" for m in absent]
         yield label, row, frow
