@@ -7,7 +7,6 @@ import json
 from pathlib import Path
 
 from .dataset import Dataset
-from .errors import UserError
 
 from .readers import SHIPPED, read_dataset, resolve_dataset  # noqa: F401 -- resolve_dataset: kept importable here
 

@@ -24,7 +24,6 @@ import pandas as pd
 from scipy import stats
 
 from ..provenance import provenance
-from .point_result import decode_array
 from .runner import PointRecord, RunSummary
 from .spec import Scenario
 
@@ -264,12 +263,6 @@ def _per_metric_markdown(agg: pd.DataFrame, scenario: Scenario, rows_by: list[st
         parts += [f"**{metric_heading(m)}**" + (" — regenerated (mean ± sd over replicates) and the "
                                                  "paper's value" if beside else ""), "", markdown_table(header, lines)]
     return "\n".join(parts)
-
-
-def contact_arrays(records: list[PointRecord]) -> list[tuple[PointRecord, dict[str, np.ndarray]]]:
-    """Decoded per-contact arrays of the successful points that stored them."""
-    return [(r, {k: decode_array(v) for k, v in r.outcome["arrays"].items()})
-            for r in records if r.ok and r.outcome.get("arrays")]
 
 
 # ---- checks against what the spec says the paper found ---------------------------------
