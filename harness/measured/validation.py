@@ -70,6 +70,7 @@ def validate_one(path: Path, k: int, replicates: int, fit: RegressionFit | None,
     from ..dataset import Dataset
     from ..metrics import force_errors_by_class, magnitude_errors
     from ..perturbations import NOISE_DIAGONAL, NOISE_OFF_DIAGONAL, add_stress_noise
+    from .estimate import stress_amplitude
     from .export import export_measured
     from .reader import read_measured
     from .workflow import run_measured
@@ -78,13 +79,20 @@ def validate_one(path: Path, k: int, replicates: int, fit: RegressionFit | None,
     exact = Dataset.load(path)
     noisy = add_stress_noise(exact, noise_scale, np.random.default_rng([VALIDATION_SEED, k]))
     fraction = (noise_scale * NOISE_DIAGONAL, noise_scale * NOISE_OFF_DIAGONAL)
+    row: dict[str, Any] = {"dataset": path.name, **_meta(path), "noise_scale": noise_scale,
+                           "n_contacts": exact.n_contacts}
     with tempfile.TemporaryDirectory() as tmp:
-        data = read_measured(export_measured(noisy, Path(tmp) / path.name, noise_fraction=fraction))
+        try:
+            data = read_measured(export_measured(noisy, Path(tmp) / path.name, noise_fraction=fraction))
+        except UserError as err:  # what a user with these data would see: recorded, the other cases go on
+            log.warning("%s: the measured-data reader rejects the noisy export: %s", path.name, err)
+            sigma = noise_scale * NOISE_DIAGONAL * exact.youngs_modulus_pa
+            return {**row, "A": stress_amplitude(noisy, sigma), "rejected": str(err).split(": ", 1)[-1],
+                    "seconds": time.perf_counter() - t0}
     res = run_measured(data, replicates=replicates, seed=k, regression=fit, recommendation=None)
     true = force_errors_by_class(res.forces_n, exact.force_n, exact.contact_normal)
     mc = res.montecarlo
-    row: dict[str, Any] = {"dataset": path.name, **_meta(path), "noise_scale": noise_scale,
-                           "n_contacts": exact.n_contacts, "A": res.A}
+    row["A"] = res.A
     for cls, tag in (("all", ""), ("above_mean", "_strong"), ("above_2mean", "_strong2")):
         row[f"f_e_true{tag}"] = true[cls].f_e
         row[f"theta_e_true{tag}"] = true[cls].theta_e
@@ -262,6 +270,7 @@ def doc_block(out: Path = OUT) -> str:
                   f"made by `{prov.get('command', '?')}` at git {str(prov.get('git_commit', '?'))[:12]} "
                   f"({prov.get('created_utc', '?')}).", ""]
         parts += summary_lines(t)
+        parts += rejected_lines(t)
         if csv.stem == "validation":
             parts += ["Worst case of each estimate:", ""] + worst_lines(t)
             rec = out / RECOMMENDATION.name
@@ -312,8 +321,17 @@ def table_markdown(t: pd.DataFrame) -> str:
               "points; `_mc`: Monte-Carlo; `_strong`: "
               "contacts with |f| > <|f|> (true forces for `_true`, inferred forces for `_mc`). coverage_2rmse: "
               "fraction of contacts whose true magnitude error is within 2 x the Monte-Carlo rms error.", ""]
-    lines += summary_lines(t)
+    lines += summary_lines(t) + rejected_lines(t)
     return "\n".join(lines) + "\n"
+
+
+def rejected_lines(t: pd.DataFrame) -> list[str]:
+    """The cases whose noisy export the measured-data reader refused (left out of every ratio)."""
+    if "rejected" not in t or not t["rejected"].notna().any():
+        return []
+    bad = t[t["rejected"].notna()]
+    return [f"Rejected by the measured-data reader ({len(bad)} case(s), left out of the ratios above):", ""] + [
+        f"- `{r['dataset']}` (A = {r['A']:.3g}): {r['rejected']}" for _, r in bad.iterrows()] + [""]
 
 
 def summary_lines(t: pd.DataFrame) -> list[str]:
