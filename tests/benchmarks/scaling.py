@@ -13,7 +13,9 @@ import argparse
 import json
 import os
 import platform
+import resource
 import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -54,35 +56,62 @@ def provenance() -> dict:
     }
 
 
+CONFIGS = {"faer1": dict(), "faer2": dict(max_threads=2), "qdldl": dict(linear_solver="qdldl")}
+
+
+def one_row(n: int, config: str, time_limit: float) -> dict:
+    """Generate, build and solve one size in this process; peak RSS of the process (MB)."""
+    t0 = time.perf_counter()
+    ds = lattice_packing(side_for(n), seed=1, mean_force_n=0.1, balanced=False)
+    ds = add_stress_noise(ds, 1.0, np.random.default_rng(0))
+    gen = time.perf_counter() - t0
+    pb = build_problem(ds)
+    sol = solve(pb, time_limit=time_limit, **CONFIGS[config])
+    return dict(n_particles=ds.n_particles, n_contacts=ds.n_contacts, n_equations=pb.n_equations,
+                n_unknowns=pb.n_unknowns, config=config, status=sol.status,
+                iterations=sol.iterations, build_seconds=sol.build_seconds,
+                solve_seconds=sol.solve_seconds, objective=sol.objective, generate_seconds=gen,
+                peak_rss_mb=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+                packing=f"jittered cubic lattice {side_for(n)}, tests/synthetic.py seed 1")
+
+
+def fit_exponent(df: pd.DataFrame) -> float:
+    """Least-squares slope of log(build + solve time) on log(particles), optimal rows."""
+    ok = df[df["status"] == "optimal"]
+    if len(ok) < 2:
+        return float("nan")
+    return float(np.polyfit(np.log(ok["n_particles"]), np.log(ok["build_seconds"] + ok["solve_seconds"]), 1)[0])
+
+
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--sizes", type=int, nargs="+", default=[600, 2500, 10000, 20000])
     ap.add_argument("--time-limit", type=float, default=600.0)
-    ap.add_argument("--configs", nargs="+", default=["faer1"])
+    ap.add_argument("--configs", nargs="+", default=["faer1"], choices=sorted(CONFIGS))
     ap.add_argument("--append", action="store_true", help="add rows to an existing scaling.csv")
+    ap.add_argument("--one", type=int, help=argparse.SUPPRESS)  # internal: one size, JSON out
     args = ap.parse_args(argv)
-    configs = {"faer1": dict(), "faer2": dict(max_threads=2), "qdldl": dict(linear_solver="qdldl")}
+    if args.one:
+        print(json.dumps(one_row(args.one, args.configs[0], args.time_limit)))
+        return
     OUT.mkdir(parents=True, exist_ok=True)
     meta = provenance()
     (OUT / "provenance.json").write_text(json.dumps(meta, indent=2) + "\n")
     csv = OUT / "scaling.csv"
     rows = pd.read_csv(csv).to_dict("records") if args.append and csv.is_file() else []
     for n in args.sizes:
-        t0 = time.perf_counter()
-        ds = lattice_packing(side_for(n), seed=1, mean_force_n=0.1, balanced=False)
-        ds = add_stress_noise(ds, 1.0, np.random.default_rng(0))
-        gen = time.perf_counter() - t0
-        pb = build_problem(ds)
         for name in args.configs:
-            sol = solve(pb, time_limit=args.time_limit, **configs[name])
-            rows.append(dict(n_particles=ds.n_particles, n_contacts=ds.n_contacts,
-                             n_equations=pb.n_equations, n_unknowns=pb.n_unknowns, config=name,
-                             status=sol.status, iterations=sol.iterations,
-                             build_seconds=sol.build_seconds, solve_seconds=sol.solve_seconds,
-                             objective=sol.objective, generate_seconds=gen))
+            # one process per row, so that its peak memory is its own
+            out = subprocess.run([sys.executable, "-m", "tests.benchmarks.scaling", "--one", str(n),
+                                  "--configs", name, "--time-limit", str(args.time_limit)],
+                                 capture_output=True, text=True, cwd=OUT.parents[1], check=True)
+            rows.append(json.loads(out.stdout.strip().splitlines()[-1]))
             print(rows[-1], flush=True)
             pd.DataFrame(rows).to_csv(csv, index=False)
-    plot(pd.DataFrame(rows))
+    df = pd.DataFrame(rows)
+    for name, g in df.groupby("config"):
+        print(f"{name}: time ~ N^{fit_exponent(g):.2f}")
+    plot(df)
 
 
 def plot(df: pd.DataFrame) -> None:
