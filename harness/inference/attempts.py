@@ -42,11 +42,17 @@ class Attempt:
     block_scaled: bool = False
 
 
-#: Clarabel retries, in order. Measured on the 591-sphere Tables VII/VIII cases that the
-#: default set-up left non-optimal (methods 2 after a unit change, lambda = 10, exact or
-#: withheld stresses): Clarabel's equilibration is bounded to [1e-4, 1e4] by default,
-#: while these problems' rows are up to 1e6 apart; wider bounds, then one scalar per
-#: norm block, then the auxiliary formulation with QDLDL.
+#: Clarabel retries, in order. Clarabel bounds its equilibration to [1e-4, 1e4] by default,
+#: while method 2's rows after a unit change or an origin shift are up to 1e6 apart: wider
+#: bounds, then one scalar per norm block, then the auxiliary formulation with QDLDL.
+#: Measured on the 591-sphere Table VII/VIII cases (seed 2022, replicate 0) that the
+#: default left non-optimal: wide equilibration rescued method 2 with noise or missing
+#: contacts after the origin shift (lambda = 1), with exact data at lambda = 10 and
+#: Fig. 10's triaxial point; block scaling the withheld-stress cases of method 1;
+#: aux/QDLDL method 2 after the unit change. Method 2 after the 1 km origin shift at
+#: lambda = 0.1 and 10 stays non-optimal through the whole chain: there the objective at
+#: the true forces (6e-8 N m, exact stresses) is 100 times below every attempt's, so the
+#: interior point cannot reach that optimum in double precision.
 CLARABEL_CHAIN: tuple[Attempt, ...] = (
     Attempt("wide equilibration", dict(equilibrate_max_scaling=1e8, equilibrate_min_scaling=1e-8,
                                        equilibrate_max_iter=50)),
