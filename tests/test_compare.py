@@ -107,6 +107,12 @@ def test_deliberate_change_exits_1_and_names_what_moved(setup, capsys):
     assert "2 worse" in out.splitlines()[0] and " f_e:" not in out
 
 
+def test_a_sweep_override_compares_the_cells_it_ran(setup, capsys):
+    tmp_path, opts = setup
+    assert _compare(tmp_path, opts, "--set", "sweep.x=[2.0]", "--no-timing") == 0  # x = 1 not rerun: not missing
+    assert "in 1 cells" in capsys.readouterr().out.splitlines()[0]
+
+
 def test_a_change_for_the_better_exits_0(setup, capsys):
     tmp_path, opts = setup
     assert _compare(tmp_path, opts, "--set", "inference.worsen=-0.5", "--no-timing") == 0

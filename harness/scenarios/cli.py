@@ -268,8 +268,9 @@ def _compare(args) -> int:
         # timed: an empty point cache of its own, so that every point is computed (and timed) now
         execute_run(run_list, fresh, args, cache_folder=fresh / ".points" if timed else None,
                     where="a temporary folder (removed after the comparison)")
+        subset = any(a.startswith("sweep.") for a in args.overrides)  # fewer cells on purpose
         cmp = compare_results(baseline, fresh, [s.name for s in scenarios], metrics=args.metrics, k=args.k,
-                              rtol=args.rtol)
+                              rtol=args.rtol, subset=subset)
         cmp.missing += [f"{n}: no scenario file in {args.scenarios_dir}" for n in missing_files]
         timings = timing_ratios(fresh, fresh, [s.name for s in scenarios], suffix) if timed else []
         note = ("solve time: not compared (the baseline was timed in another run; with --set, the changed "

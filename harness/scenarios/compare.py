@@ -166,8 +166,10 @@ def _verdict(metric: str, base: float, fresh: float) -> str:
     return "worse" if worse else "better"
 
 
-def _cells(name: str, base: pd.DataFrame, fresh: pd.DataFrame, metrics: list[str], missing: list[str]):
-    """(scenario, cell label, baseline row, fresh row) of every cell present in both tables."""
+def _cells(name: str, base: pd.DataFrame, fresh: pd.DataFrame, metrics: list[str], missing: list[str],
+           subset: bool = False):
+    """(cell label, baseline row, fresh row) of every cell present in both tables; ``subset``: the
+    fresh run covers only some cells on purpose (a --set sweep), so the others are not missing."""
     keys = _keys(base)
     # the label: the sweep axes and the dataset name (the columns after it only describe the dataset)
     shown = keys[:keys.index("dataset") + 1] if "dataset" in keys else keys
@@ -176,7 +178,8 @@ def _cells(name: str, base: pd.DataFrame, fresh: pd.DataFrame, metrics: list[str
     for cell, row in b.iterrows():
         label = ", ".join(f"{kk}={v}" for kk, v in zip(keys, np.atleast_1d(cell)) if kk in shown)
         if cell not in f.index:
-            missing.append(f"{name}: cell [{label}] missing from the fresh results")
+            if not subset:
+                missing.append(f"{name}: cell [{label}] missing from the fresh results")
             continue
         frow = f.loc[cell]
         if isinstance(frow, pd.DataFrame):
@@ -190,8 +193,9 @@ def _cells(name: str, base: pd.DataFrame, fresh: pd.DataFrame, metrics: list[str
 
 
 def compare_results(baseline: Path, fresh: Path, names: list[str], *, metrics: list[str] | None = None,
-                    k: float = 1.0, rtol: float = 1e-3) -> Comparison:
-    """Compare results/<name>/aggregate.csv of every named scenario; raise UserError when nothing is compared."""
+                    k: float = 1.0, rtol: float = 1e-3, subset: bool = False) -> Comparison:
+    """Compare results/<name>/aggregate.csv of every named scenario; raise UserError when nothing is compared.
+    ``subset``: baseline cells the fresh run did not cover are left out, not missing."""
     tables, missing = {}, []
     for name in names:
         bpath, fpath = baseline / name / "aggregate.csv", fresh / name / "aggregate.csv"
@@ -210,7 +214,7 @@ def compare_results(baseline: Path, fresh: Path, names: list[str], *, metrics: l
     rows: list[tuple[str, str, str, float, float, float, float]] = []
     n_cells = 0
     for name, (base, fr) in tables.items():
-        for label, row, frow in _cells(name, base, fr, chosen, missing):
+        for label, row, frow in _cells(name, base, fr, chosen, missing, subset):
             n_cells += 1
             for m in chosen:
                 if f"{m}_mean" not in row.index or f"{m}_mean" not in frow.index:
