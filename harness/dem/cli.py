@@ -45,17 +45,21 @@ def register(sub: argparse._SubParsersAction) -> None:
         "spheres; cached), measure the Table IV figures, equilibrium and cost of each state and f_e, theta_e "
         "under stress noise x1 at 0.1 MPa, and write the comparison with the paper to --out. The baseline at "
         "seed 1 is read from the shipped datasets (the same default deck).")
-    prot.add_argument("--protocols", nargs="+", choices=PROTOCOL_NAMES, default=list(PROTOCOL_NAMES))
-    prot.add_argument("--geometries", nargs="+", choices=GEOMETRIES, default=list(GEOMETRIES))
+    prot.add_argument("--protocols", nargs="+", choices=PROTOCOL_NAMES, default=list(PROTOCOL_NAMES),
+                      help="preparation protocols to compare (default: all)")
+    prot.add_argument("--geometries", nargs="+", choices=GEOMETRIES, default=list(GEOMETRIES),
+                      help="geometries (default: both)")
     prot.add_argument("--seeds", nargs="+", type=int, default=[1], help="DEM seeds")
     prot.add_argument("--noise-seeds", nargs="+", type=int, default=[0, 1, 2], help="stress-noise seeds")
     prot.add_argument("--jobs", type=int, default=2, help="LIGGGHTS runs at once")
-    prot.add_argument("--executor", choices=("process", "serial", "dask"), default="process")
+    prot.add_argument("--executor", choices=("process", "serial", "dask"), default="process",
+                      help="where the runs go: a local process pool (default), this process, or a Dask cluster")
     prot.add_argument("--scheduler", metavar="ADDRESS", help="dask scheduler address")
     prot.add_argument("--np", type=int, default=1, dest="n_procs", help="MPI ranks of each LIGGGHTS run")
     prot.add_argument("--cache", type=Path, default=None, help="run cache (default ./runs)")
     prot.add_argument("--cached-only", action="store_true", help="start no LIGGGHTS run; report what is cached")
-    prot.add_argument("--out", type=Path, default=Path("results/dem_protocols"))
+    prot.add_argument("--out", type=Path, default=Path("results/dem_protocols"),
+                      help="folder of the comparison (default results/dem_protocols)")
     prot.set_defaults(func=_protocols)
     dem.set_defaults(func=lambda args: dem.print_help() or 2)
 
