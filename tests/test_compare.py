@@ -109,8 +109,11 @@ def test_deliberate_change_exits_1_and_names_what_moved(setup, capsys):
 
 def test_a_sweep_override_compares_the_cells_it_ran(setup, capsys):
     tmp_path, opts = setup
-    assert _compare(tmp_path, opts, "--set", "sweep.x=[2.0]", "--no-timing") == 0  # x = 1 not rerun: not missing
-    assert "in 1 cells" in capsys.readouterr().out.splitlines()[0]
+    assert _compare(tmp_path, opts, "--set", "sweep.x=[2.0]") == 0  # x = 1 not rerun: not missing
+    out = capsys.readouterr().out
+    assert "in 1 cells" in out.splitlines()[0] and "solve time: not compared" in out  # no inference change
+    assert _compare(tmp_path, opts, "--set", "sweep.x=[2.0]", "--set", "inference.sleep_s=0.02") == 1
+    assert "SLOWER shifted: x" in (out := capsys.readouterr().out) and "over 3 point(s)" in out  # same cells timed
 
 
 def test_a_change_for_the_better_exits_0(setup, capsys):

@@ -257,13 +257,16 @@ def _compare(args) -> int:
         raise UserError(f"no scenario file for {', '.join(missing_files)} in {args.scenarios_dir}")
     scenarios = with_overrides([load_scenario(args.scenarios_dir / f"{n}.toml") for n in names
                                 if n not in missing_files], args)
-    timed = bool(args.overrides) and not args.no_timing
+    assignments = [parse_assignment(a) for a in args.overrides]
+    # the reference of the same-run timing: every override but the inference settings (same cells)
+    same_cells = argparse.Namespace(overrides=[a for a in args.overrides if not a.startswith("inference.")])
+    timed = any(k.startswith("inference.") for k, _ in assignments) and not args.no_timing
     suffix = ".reference"
     with tempfile.TemporaryDirectory(prefix="harness-fresh-") as tmp:
         fresh = Path(tmp)
         run_list = scenarios
         if timed:  # the unchanged settings in the same pool, so both are timed under the same load
-            reference = [load_scenario(s.path) for s in scenarios]
+            reference = with_overrides([load_scenario(s.path) for s in scenarios], same_cells)
             run_list = scenarios + [dataclasses.replace(s, name=s.name + suffix) for s in reference]
         # timed: an empty point cache of its own, so that every point is computed (and timed) now
         execute_run(run_list, fresh, args, cache_folder=fresh / ".points" if timed else None,
@@ -273,9 +276,9 @@ def _compare(args) -> int:
                               rtol=args.rtol, subset=subset)
         cmp.missing += [f"{n}: no scenario file in {args.scenarios_dir}" for n in missing_files]
         timings = timing_ratios(fresh, fresh, [s.name for s in scenarios], suffix) if timed else []
-        note = ("solve time: not compared (the baseline was timed in another run; with --set, the changed "
-                "settings are timed against the unchanged ones in one run)")
-        what = f"a run now{' with --set ' + describe([parse_assignment(a) for a in args.overrides]) if args.overrides else ''}"
+        note = ("solve time: not compared (the baseline was timed in another run; with --set inference.<key>, "
+                "the changed settings are timed against the unchanged ones in one run)")
+        what = f"a run now{' with --set ' + describe(assignments) if assignments else ''}"
         print(format_comparison(cmp, baseline=str(baseline), fresh=what, top=args.top, timings=timings,
                                 timing_note=note, time_tol=args.time_tol))
     slower = any(t.median > 1 + args.time_tol for t in timings)
