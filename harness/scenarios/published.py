@@ -703,9 +703,10 @@ def summary_markdown(frame: pd.DataFrame, results: Path, top: int = 14, per_sour
         differs = (differs.sort_values("excess", ascending=False).groupby("table", sort=False).head(per_source)
                    .head(top))
         lines += [f"Largest differences (|diff| in units of the agreement band), with the cause measured:", "",
-                  "| source | row | column | published | regenerated | × band | cause |", "|---|---|---|---|---|---|---|"]
+                  "| source | row | column | metric | published | regenerated | × band | cause |",
+                  "|---|---|---|---|---|---|---|---|"]
         for _, r in differs.iterrows():
-            lines.append(f"| {r['table']} | {r['row']} | {r['column']} | {_num(r['published'])} | "
+            lines.append(f"| {r['table']} | {r['row']} | {r['column']} | {r['metric']} | {_num(r['published'])} | "
                          f"{_num(r['regenerated'], r['regenerated_sd'])} | {r['excess']:.1f} | {cause(r, results)} |")
         lines.append("")
     return lines
