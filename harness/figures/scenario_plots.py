@@ -75,7 +75,7 @@ def _curve(opts, tidy, agg, records):
     fig, axes = _panels(len(ys), opts.get("ncols"))
     for ax, y in zip(axes, ys):
         if not np.isfinite(agg[f"{y}_mean"].to_numpy(float)).any():
-            ax.set_title(f"{y}: no data", fontsize=8)
+            ax.set_title(f"{label(y)}: no data", fontsize=8)
             continue
         for name, g in _hue_groups(agg, opts.get("hue")):
             g = g.sort_values(x)
@@ -83,7 +83,7 @@ def _curve(opts, tidy, agg, records):
                         ms=3, capsize=2, label=name or None)
         ax.set_xlabel(opts.get("x_label", label(x)))
         ax.set_ylabel(label(y))
-        if opts.get("logx"):
+        if opts.get("logx") and agg[x].nunique() > 1:  # one x value (e.g. --set sweep.P=[0.1]): no log range
             ax.set_xscale("log")
         if opts.get("logy") and (agg[f"{y}_mean"] > 0).any():
             ax.set_yscale("log")
