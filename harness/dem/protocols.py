@@ -20,6 +20,7 @@ import numpy as np
 from ..conventions import von_mises
 from ..dataset import Dataset
 from ..equilibrium import contacts_per_particle, equilibrium_report
+from ..io.liggghts_dump import DumpFormatError
 from ..io.liggghts_log import read_markers, read_thermo
 from .config import GEOMETRIES, DemConfig
 from .runner import GLOBAL_TOL, PARTICLE_TOL, DemRunError, _assemble, run_attempt, run_key
@@ -132,7 +133,12 @@ def run_one(cfg: DemConfig, cache_dir: Path, *, n_procs: int = 1, timeout_s: flo
         last = _settled_unmarked(run_dir, cfg, len(datasets))
         if last is not None:
             datasets, reports, reasons = datasets + [last[0]], reports + [last[1]], reasons + [last[2]]
-    thermo = read_thermo(run_dir / "screen.log")
+    try:
+        total_steps = int(read_thermo(run_dir / "screen.log")["Step"].max())
+    except DumpFormatError:  # a stopped run's log can end inside a thermo line
+        if stopped is None:
+            raise
+        total_steps = max((int(ds.meta["loading"]["dump_timestep"]) for ds in datasets), default=0)
     markers = read_markers(run_dir / "screen.log")
     stages = []
     previous_step = 0
@@ -148,12 +154,13 @@ def run_one(cfg: DemConfig, cache_dir: Path, *, n_procs: int = 1, timeout_s: flo
         stages.append(row)
         previous_step = step
     result = {"config": cfg.to_dict(), "run_key": run_key(cfg), "folder": str(folder), "stopped": stopped,
-              "wall_seconds": round(time.time() - started, 1), "total_steps": int(thermo["Step"].max()),
+              "wall_seconds": round(time.time() - started, 1), "total_steps": total_steps,
               "global_tol": GLOBAL_TOL, "particle_tol": PARTICLE_TOL,
               "not_dumped": [f"stage {k}" for k in range(len(datasets), len(cfg.pressures_pa))],
               "markers": [" ".join(m) for m in markers if m[0] != "INSERTED"],
               "provenance": datasets[0].meta["provenance"] if datasets else {}, "stages": stages}
-    done.write_text(json.dumps(result, indent=1, default=float) + "\n")
+    if not stopped_only:  # a folder reported as it is may still be running: cache only finished runs
+        done.write_text(json.dumps(result, indent=1, default=float) + "\n")
     return result
 
 
@@ -274,8 +281,10 @@ def collect(runs: list[dict[str, Any]]) -> "pd.DataFrame":
                          "git_commit": run.get("provenance", {}).get("git_commit")})
     frame = pd.DataFrame(rows)
     base = frame[(frame["protocol"] == "baseline") & (frame["pressure_mpa"] == BASE_PRESSURES_PA[0] / 1e6)]
-    for proto in {r["protocol"] for r in runs if r.get("ok") and protocol(r["protocol"]).direct}:
-        frame = pd.concat([frame, base.assign(protocol=proto, source="the baseline's first stage (same run)")])
+    own = {(r["protocol"], r["geometry"]) for r in runs if r.get("ok") and r["stages"] and protocol(r["protocol"]).direct}
+    for proto, geometry in own:
+        frame = pd.concat([frame, base[base["geometry"] == geometry].assign(
+            protocol=proto, source="the baseline's first stage (same run)")])
     order = {p.name: k for k, p in enumerate(PROTOCOLS)}
     frame = frame.assign(_p=frame["protocol"].map(order), _g=frame["geometry"].map(GEOMETRIES.index))
     return frame.sort_values(["_p", "_g", "pressure_mpa", "seed"]).drop(columns=["_p", "_g"]).reset_index(drop=True)
