@@ -128,21 +128,33 @@ class Table:
 
 def read_frame(path: Path, error: type[UserError]) -> pd.DataFrame:
     """A CSV file (every cell as text) or a Parquet file as a frame; unreadable files fail."""
+    kind = "CSV" if path.suffix == ".csv" else "Parquet"
     try:
         if path.suffix == ".csv":
             frame = pd.read_csv(path, dtype=str, keep_default_na=False, skipinitialspace=True)
         else:
+            import pyarrow.parquet as pq
+
+            names = [str(c).strip() for c in pq.read_schema(path).names]
+            _no_repeats(path, names, error)  # pyarrow cannot read a file with a repeated column name
             frame = pd.read_parquet(path)
     except pd.errors.EmptyDataError:
         raise error(f"{path}: the file is empty (a header line is needed)") from None
+    except UserError:
+        raise
     except Exception as err:  # pyarrow and the CSV parser raise many types; all mean "unreadable"
-        kind = "CSV" if path.suffix == ".csv" else "Parquet"
-        raise error(f"{path}: cannot be read as {kind} (truncated or not a {kind} file?): {err}") from None
+        detail = " ".join(str(err).split())  # one line, however the library formats it
+        detail = detail if len(detail) <= 200 else detail[:200] + " ..."
+        raise error(f"{path}: cannot be read as {kind} (truncated or not a {kind} file?): {detail}") from None
     frame.columns = [str(c).strip() for c in frame.columns]
-    dup = [c for c in dict.fromkeys(frame.columns) if list(frame.columns).count(c) > 1]
+    _no_repeats(path, list(frame.columns), error)
+    return frame
+
+
+def _no_repeats(path: Path, names: list[str], error: type[UserError]) -> None:
+    dup = [c for c in dict.fromkeys(names) if names.count(c) > 1]
     if dup:
         raise error(f"{path}: column {dup[0]!r} appears twice")
-    return frame
 
 
 def find_table(folder: Path, name: str, error: type[UserError], required: bool = True,

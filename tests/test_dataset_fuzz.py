@@ -19,6 +19,8 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
+import pyarrow as pa
+import pyarrow.parquet as pq
 import pytest
 from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
@@ -80,6 +82,19 @@ def _frame_edit(frame: pd.DataFrame, data: st.DataObject) -> pd.DataFrame:
     return frame
 
 
+def _write(frame: pd.DataFrame, path: Path) -> None:
+    """Write a corrupted frame as Parquet, column by column (repeated names kept; a column of mixed
+    types written as text, as a user's tool would)."""
+    columns = []
+    for k in range(frame.shape[1]):
+        values = frame.iloc[:, k]
+        try:
+            columns.append(pa.array(values, from_pandas=True))
+        except (pa.ArrowException, TypeError, ValueError):
+            columns.append(pa.array(values.astype(str)))
+    pq.write_table(pa.Table.from_arrays(columns, names=[str(c) for c in frame.columns]), path)
+
+
 def _corrupt(folder: Path, data: st.DataObject) -> None:
     target = data.draw(st.sampled_from([*TABLES, *TABLES, "dataset.json", "truncate"]), label="target")
     if target in TABLES:
@@ -88,10 +103,7 @@ def _corrupt(folder: Path, data: st.DataObject) -> None:
             frame = _frame_edit(pd.read_parquet(path), data)
         except Exception:  # already cut short by an earlier corruption
             return
-        try:
-            frame.to_parquet(path, index=False)
-        except Exception:  # pyarrow refuses a column of mixed types: write it as text, as a user's tool would
-            frame.astype({c: str for c in frame.columns if frame[c].dtype == object}).to_parquet(path, index=False)
+        _write(frame, path)
     elif target == "dataset.json":
         path = folder / "dataset.json"
         try:

@@ -138,6 +138,15 @@ def _uncounted(corrupt):
     return apply
 
 
+def _repeat_column(folder):
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    path = folder / "particles.parquet"
+    table = pq.read_table(path)
+    pq.write_table(pa.Table.from_arrays([*table.columns, table.column("id")], names=[*table.column_names, "id"]), path)
+
+
 def _cut_line_101(text: str) -> str:
     """The first 100 rows whole, then row 101 cut after its x (a file cut short mid-line)."""
     lines = text.splitlines(keepends=True)
@@ -237,6 +246,7 @@ CASES = [
     ("misspelt column", lambda f: edit(f, "contacts", lambda c: c.rename(columns={"virtual": "virtal"}) if "virtual"
                                        in c else c.assign(virtal=False)),
      r"contacts\.parquet: unknown column 'virtal' \(did you mean 'virtual'\?\)"),
+    ("repeated column", _repeat_column, r"particles\.parquet: column 'id' appears twice"),
     ("walls missing", lambda f: (f / "walls.parquet").unlink(),
      r"walls\.parquet is missing \(or empty\), but contacts\.parquet has \d+ wall contacts"),
     ("truncated csv", _uncounted(lambda f: _to_csv(f, "particles", _cut_line_101)),
