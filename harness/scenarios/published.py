@@ -787,10 +787,15 @@ def differences_markdown(results: Path, frame: pd.DataFrame, published: dict[str
                     v = _cell_value(results, "study_table09_readings", {"reading": reading, "error": c}, "f_e")
                     cells.append(f"{100 * v[0]:.1f} ± {100 * v[1]:.1f}" if v else "—")
                 out.append(f"| {reading} | " + " | ".join(cells) + " |")
-            tab = published.get("table_IX", {})
-            if tab:
-                cidx = {c: tab["columns"].index(f"{c}_f_e") for c in ("C", "S1+C", "S1+C+V") if f"{c}_f_e" in tab["columns"]}
-                out.append("| paper (Table IX, j = 2) | — | " + " | ".join(f"{tab['j2'][i]:g}" for i in cidx.values()) + " |")
+            ix, vii = published.get("table_IX", {}), published.get("table_VII", {})
+
+            def paper_cell(col: str) -> str:
+                """With noise: Table IX (j = 2); without: Table VII (method 3, j = 2), S1 there being S."""
+                tab, row, key = (ix, "j2", col[2:]) if col.startswith("N+") else (vii, "m3_j2", col.replace("S1", "S"))
+                name = f"{key}_f_e"
+                return f"{tab[row][tab['columns'].index(name)]:g}" if tab and name in tab["columns"] else "—"
+            out.append("| paper (Table VII without noise, IX with; j = 2) | " + " | ".join(paper_cell(c) for c in cols)
+                       + " |")
             assessed = reading_assessment(results, published)
             kept = [x for x in assessed if x["keeps"] and not x["reading"].startswith("reference")]
             broken = [x for x in assessed if x["keeps"] is False and not x["reading"].startswith("reference")]
