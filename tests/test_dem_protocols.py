@@ -1,0 +1,36 @@
+"""The protocol study's bookkeeping and write-up (no LIGGGHTS: the baseline is the shipped datasets)."""
+
+import pandas as pd
+
+from harness.dataset_cli import SHIPPED
+from harness.dem.protocols import PROTOCOLS, collect, configs, protocol, run_study, shipped_baseline, write_report
+
+
+def test_protocols_are_config_fields_and_direct_skips_the_shared_first_stage():
+    for p in PROTOCOLS:
+        for cfg in configs(p, "triaxial", 3):
+            assert cfg.seed == 3 and cfg.youngs_modulus_pa == 1e9 and cfg.n_particles == 591
+    assert [c.pressures_pa for c in configs(protocol("direct"), "uniaxial", 1)] == [(5e5,), (1e6,)]
+    assert configs(protocol("lubricated"), "uniaxial", 1)[0].prep_friction_pp == 0.0
+
+
+def test_write_up_puts_the_paper_beside_every_state(tmp_path):
+    runs = run_study(["baseline", "servo_snapshot"], ["triaxial"], [1], cache_dir=tmp_path / "runs", shipped=SHIPPED,
+                     noise_seeds=[], cached_only=True, progress=False)
+    assert runs[0]["source"] == "shipped datasets" and not runs[1]["ok"] and "not run" in runs[1]["error"]
+    frame = collect(runs)
+    assert list(frame["pressure_mpa"]) == [0.1, 0.5, 1.0]
+    assert list(frame["paper_std_normalised_force"]) == [0.35, 0.27, 0.22]
+    assert frame["accepted"].all() and (frame["stage_steps"] > 0).all()
+    out = write_report(frame, runs, tmp_path / "out", "harness dem protocols --cached-only")
+    text = (out / "README.md").read_text()
+    assert "| baseline | triaxial | 1 | 1 | yes: " in text and "(0.22)" in text and "servo_snapshot triaxial" in text
+    assert pd.read_csv(out / "protocols.csv").shape[0] == 3
+
+
+def test_shipped_baseline_is_the_default_config():
+    run = shipped_baseline(SHIPPED, "uniaxial", [])
+    from harness.dem.config import DemConfig
+
+    default = DemConfig(pressures_pa=run["config"]["pressures_pa"]).to_dict()
+    assert {k: v for k, v in run["config"].items() if k in default} == {k: default[k] for k in run["config"]}
