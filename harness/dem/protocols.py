@@ -236,8 +236,9 @@ def paper_table_iv() -> dict[tuple[str, float], list[float]]:
 def shipped_baseline(root: Path, geometry: str, noise_seeds: list[int]) -> dict[str, Any]:
     """The baseline from the shipped datasets: the default config, seed 1, and the same deck.
 
-    (Their run was made from templates whose default deck is byte-identical to today's; the
-    shipped stages 0.1, 0.5 and 1 MPa are the first three of a five-stage run.)"""
+    (Their run was made with earlier templates whose E = 1 GPa deck has the same dynamics:
+    results/dem_protocols/conclusion.md says how they differ. The shipped stages 0.1, 0.5
+    and 1 MPa are the first three of a five-stage run.)"""
     stages, previous_step = [], 0
     for k, p in enumerate(BASE_PRESSURES_PA):
         folder = root / f"{geometry}_E1GPa_P{p / 1e6:g}MPa"
