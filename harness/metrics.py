@@ -288,8 +288,8 @@ def metric_info(name: str) -> dict[str, Any]:
             if (tmpl.format(cls=tag) if tmpl else e.name) == name:
                 where = {"all": "", "above_mean": " (contacts with |f_GT| > <|f_GT|>)",
                          "above_2mean": " (strong network, |f_GT| > 2 <|f_GT|>)"}[cls]
-                label = e.capabilities["label"] + {"all": "", "above_mean": r" ($f > \langle f\rangle$)",
-                                                   "above_2mean": r" ($f > 2\langle f\rangle$)"}[cls]
+                label = e.capabilities["label"] + {"all": "", "above_mean": r" ($|f_{GT}| > \langle|f_{GT}|\rangle$)",
+                                                   "above_2mean": r" ($|f_{GT}| > 2\langle|f_{GT}|\rangle$)"}[cls]
                 return {"name": name, "base": e.name, "unit": e.capabilities["unit"], "label": label,
                         "description": e.description + where, "class": cls,
                         "lower_is_better": e.capabilities["lower_is_better"], "origin": e.origin}
@@ -325,7 +325,7 @@ def _register_builtin_metrics() -> None:
     reg("f_e", lambda ev, select="all": ev.force_errors[select].f_e, unit="1", label=r"$f_e$", by_class="f_e{cls}",
         description="mean over contacts of | |f_a| - |f_GT,a| |, divided by <|f_GT|> (difference of magnitudes)")
     reg("theta_e_deg", lambda ev, select="all": ev.force_errors[select].theta_e, unit="deg",
-        label=r"$\theta_e$ (deg)", by_class="theta_e{cls}_deg",
+        label=r"$\theta_e$", by_class="theta_e{cls}_deg",
         description="mean angle between f_a and f_GT,a over the contacts where both have a direction "
                     "(|f_GT| > 1e-6 <|f_GT|>, |f| > 1e-4 <|f_GT|>)")
     reg("zeroed_fraction", lambda ev, select="all": ev.force_errors[select].zeroed_fraction, unit="1",
@@ -334,30 +334,37 @@ def _register_builtin_metrics() -> None:
                     "(at the cone apex: left out of theta_e, kept in f_e)")
     reg("f_n_e", lambda ev: ev.force_errors["all"].f_n_e, unit="1", label=r"$f_{n,e}$",
         description="mean over contacts of |f_n,a - f_n,GT,a|, divided by <|f_GT|>")
-    reg("f_se", lambda ev: ev.force_errors["all"].f_se, unit="1", label=r"$f_{se}$", lower_is_better=None,
+    reg("f_se", lambda ev: ev.force_errors["all"].f_se, unit="1", label=r"$f_{se} / \langle|f_{GT}|\rangle$ (signed)",
+        lower_is_better=None,
         description="signed mean of |f_a| - |f_GT,a|, divided by <|f_GT|>")
-    reg("f_n_se", lambda ev: ev.force_errors["all"].f_n_se, unit="1", label=r"$f_{n,se}$", lower_is_better=None,
+    reg("f_n_se", lambda ev: ev.force_errors["all"].f_n_se, unit="1",
+        label=r"$f_{n,se} / \langle|f_{GT}|\rangle$ (signed)", lower_is_better=None,
         description="signed mean of f_n,a - f_n,GT,a, divided by <|f_GT|>")
-    reg("n_contacts", lambda ev: ev.force_errors["all"].n_contacts, unit="count", label="true contacts",
+    reg("n_contacts", lambda ev: ev.force_errors["all"].n_contacts, unit="count", label="contacts",
         lower_is_better=None, description="true contacts that took part in the inference")
     reg("n_virtual", lambda ev: ev.spurious["n_virtual"], unit="count", label="virtual contacts",
         lower_is_better=None, description="number of virtual (over-detected) contacts added")
-    reg("virtual_force", lambda ev: ev.spurious["mean_norm"], unit="1", label=r"$|f_{virtual}|/\langle f\rangle$",
+    reg("virtual_force", lambda ev: ev.spurious["mean_norm"], unit="1",
+        label=r"mean $|f|$ on virtual contacts $/ \langle|f_{GT}|\rangle$",
         description="mean |f| inferred on the virtual contacts, divided by <|f_GT|> (true value 0)")
-    reg("virtual_force_max", lambda ev: ev.spurious["max_norm"], unit="1", label=r"max $|f_{virtual}|/\langle f\rangle$",
+    reg("virtual_force_max", lambda ev: ev.spurious["max_norm"], unit="1",
+        label=r"max $|f|$ on virtual contacts $/ \langle|f_{GT}|\rangle$",
         description="largest |f| inferred on a virtual contact, divided by <|f_GT|>")
     for c in VOIGT:
         reg(f"sigma_e_{c}", lambda ev, c=c: ev.stress_errors[c], unit="1", label=rf"$\sigma^e_{{{c}}}$",
             description=f"stress error of component {c}: sum_p |sigma_GT - sigma| / sum_p |sigma_GT| over all "
                         "particles, inferred stress K_st f / V")
         reg(f"sigma_e_w_{c}", lambda ev, c=c: ev.withheld_stress_errors[c], unit="1",
-            label=rf"$\sigma^e_{{{c}}}$ (withheld)",
+            label=rf"$\sigma^e_{{{c}}}$ (withheld particles)",
             description=f"stress error of component {c} over the particles whose stresses were withheld")
-    reg("n_withheld", lambda ev: ev.withheld.sum(), unit="count", label="withheld stresses", lower_is_better=None,
+    reg("n_withheld", lambda ev: ev.withheld.sum(), unit="count", label="particles without a stress",
+        lower_is_better=None,
         description="particles whose stress was withheld")
-    reg("A", _noise_amplitude_measured, unit="1", label=r"$A$", lower_is_better=None,
+    reg("A", _noise_amplitude_measured, unit="1", label=r"$A = E\,10^{-4} / |\langle \mathrm{tr}\,\sigma \rangle|$",
+        lower_is_better=None,
         description="E x 1e-4 / |<tr sigma_p>| over the particles with a (perturbed, i.e. measured) stress")
-    reg("A_true", _noise_amplitude_true, unit="1", label=r"$A$ (exact stresses)", lower_is_better=None,
+    reg("A_true", _noise_amplitude_true, unit="1",
+        label=r"$A = E\,10^{-4} / |\langle \mathrm{tr}\,\sigma_{GT} \rangle|$", lower_is_better=None,
         description="E x 1e-4 / |<tr sigma_p>| from the exact ground-truth stresses (Fig. 17 is fitted on it)")
 
 
