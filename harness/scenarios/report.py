@@ -10,31 +10,11 @@ from typing import Any
 import pandas as pd
 
 from ..analysis.regression_fit import report_lines as regression_report_lines
-from .published import (comparison_markdown, fit_readings_markdown, load_published, section_frame,
-                        summary_markdown, verdict_counts, write_comparison)
+from .published import comparison_markdown, section_frame, summary_markdown, verdict_counts, write_comparison
 from .spec import Scenario, find_scenarios
 
-#: metric -> meaning and averaging set (spec section 7)
-METRICS: dict[str, str] = {
-    "f_e": "mean over contacts of | |f_a| - |f_GT,a| |, divided by <|f_GT|> (difference of magnitudes)",
-    "theta_e_deg": "mean over contacts of the angle between f_a and f_GT,a, degrees, over the contacts where both "
-                   "forces have a direction (|f_GT| > 1e-6 <|f_GT|> and |f_a| > 1e-4 <|f_GT|>)",
-    "zeroed_fraction": "fraction of the contacts with a true force whose inferred force is below 1e-4 <|f_GT|> "
-                       "(left out of theta_e, kept in f_e)",
-    "f_n_e": "mean over contacts of |f_n,a - f_n,GT,a|, divided by <|f_GT|>",
-    "f_e_strong": "f_e over the contacts with |f_GT| > <|f_GT|>",
-    "theta_e_strong_deg": "theta_e over the contacts with |f_GT| > <|f_GT|>",
-    "f_e_strong2": "f_e over the strong network, |f_GT| > 2 <|f_GT|>",
-    "theta_e_strong2_deg": "theta_e over the strong network, |f_GT| > 2 <|f_GT|>",
-    "sigma_e_<ij>": "stress error of Voigt component ij: sum_p |sigma_GT,ij - sigma_ij| / sum_p |sigma_GT,ij| "
-                    "over all particles, inferred stress K_st f / V",
-    "sigma_e_w_<ij>": "the same over the particles whose stresses were withheld",
-    "n_virtual": "number of virtual (over-detected) contacts added",
-    "virtual_force": "mean |f| inferred on the virtual contacts, divided by <|f_GT|> (true value 0)",
-    "A": "E x 1e-4 / |<tr sigma_p>| over the particles with a (perturbed, i.e. measured) stress",
-    "A_true": "E x 1e-4 / |<tr sigma_p>| from the exact ground-truth stresses (Fig. 17 is fitted on it)",
-    "solve_time_s": "solver wall time of the point",
-}
+#: meanings of report columns that are not registered metrics (those come from the registry)
+EXTRA_MEANINGS: dict[str, str] = {"solve_time_s": "solver wall time of the point"}
 AVERAGING = ("Per-contact errors average over the true contacts that took part in the inference "
              "(deleted contacts excluded, virtual contacts excluded and reported separately), normalised by "
              "<|f_GT|> over the same contacts. Cells show mean ± sd (ddof = 1) over replicates; replicates "
@@ -42,11 +22,13 @@ AVERAGING = ("Per-contact errors average over the true contacts that took part i
 
 
 def _meaning(metric: str) -> str:
-    if metric.startswith("sigma_e_w_"):
-        return METRICS["sigma_e_w_<ij>"].replace("ij", metric[-2:])
-    if metric.startswith("sigma_e_"):
-        return METRICS["sigma_e_<ij>"].replace("ij", metric[-2:])
-    return METRICS.get(metric, "")
+    """What a metric measures and over what (its registered description, spec section 7)."""
+    from ..metrics import metric_info
+
+    try:
+        return metric_info(metric)["description"]
+    except KeyError:
+        return EXTRA_MEANINGS.get(metric, "")
 
 
 def _settings(s: Scenario) -> list[str]:
