@@ -46,14 +46,15 @@ def cache_dir(explicit: str | Path | None = None) -> Path:
 @lru_cache(maxsize=256)
 def _dataset_hash(folder: str, stamp: tuple) -> str:
     h = hashlib.sha256()
-    for name in ("particles.parquet", "contacts.parquet", "walls.parquet", "dataset.json"):
-        h.update(name.encode())
-        h.update((Path(folder) / name).read_bytes())
+    for path in sorted(p for p in Path(folder).iterdir() if p.is_file()):
+        h.update(path.name.encode())
+        h.update(path.read_bytes())
     return h.hexdigest()
 
 
 def dataset_hash(folder: str | Path) -> str:
-    """sha256 of a dataset folder's four files (memoised on their sizes and mtimes)."""
+    """sha256 of every file of a dataset folder, whatever its format (Parquet or CSV tables,
+    another engine's dumps), memoised on their sizes and mtimes."""
     folder = Path(folder)
     stamp = tuple((p.stat().st_size, p.stat().st_mtime_ns) for p in sorted(folder.glob("*")) if p.is_file())
     return _dataset_hash(str(folder), stamp)
