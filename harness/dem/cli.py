@@ -44,7 +44,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         description="Run LIGGGHTS for every (protocol, geometry, seed) at 0.1, 0.5 and 1 MPa (E = 1 GPa, 591 "
         "spheres; cached), measure the Table IV figures, equilibrium and cost of each state and f_e, theta_e "
         "under stress noise x1 at 0.1 MPa, and write the comparison with the paper to --out. The baseline at "
-        "seed 1 is read from the shipped datasets (the same default deck).")
+        "seed 1 is read from the shipped datasets (the default config, a deck with the same dynamics).")
     prot.add_argument("--protocols", nargs="+", choices=PROTOCOL_NAMES, default=list(PROTOCOL_NAMES),
                       help="preparation protocols to compare (default: all)")
     prot.add_argument("--geometries", nargs="+", choices=GEOMETRIES, default=list(GEOMETRIES),

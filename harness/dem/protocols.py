@@ -282,9 +282,10 @@ def collect(runs: list[dict[str, Any]]) -> "pd.DataFrame":
                          "git_commit": run.get("provenance", {}).get("git_commit")})
     frame = pd.DataFrame(rows)
     base = frame[(frame["protocol"] == "baseline") & (frame["pressure_mpa"] == BASE_PRESSURES_PA[0] / 1e6)]
-    own = {(r["protocol"], r["geometry"]) for r in runs if r.get("ok") and r["stages"] and protocol(r["protocol"]).direct}
-    for proto, geometry in own:
-        frame = pd.concat([frame, base[base["geometry"] == geometry].assign(
+    own = {(r["protocol"], r["geometry"], r["seed"]) for r in runs
+           if r.get("ok") and r["stages"] and protocol(r["protocol"]).direct}
+    for proto, geometry, seed in own:
+        frame = pd.concat([frame, base[(base["geometry"] == geometry) & (base["seed"] == seed)].assign(
             protocol=proto, source="the baseline's first stage (same run)")])
     order = {p.name: k for k, p in enumerate(PROTOCOLS)}
     frame = frame.assign(_p=frame["protocol"].map(order), _g=frame["geometry"].map(GEOMETRIES.index))
@@ -343,20 +344,25 @@ def write_report(frame: "pd.DataFrame", runs: list[dict[str, Any]], out_dir: Pat
               "Method 3 (Clarabel, the defaults of `harness infer`), stress noise x1 "
               "(`harness infer DATASET --stress-noise 1 --seed S`); mean ± sd over the noise seeds "
               f"{sorted({s for r in runs for st in r.get('stages', []) for s in st.get('noise_seeds', [])})}.", "",
-              "| protocol | geometry | f_e | θ_e (deg) |", "|---|---|---|---|"]
+              "| protocol | geometry | seed | f_e | θ_e (deg) |", "|---|---|---|---|---|"]
     for _, r in noisy.iterrows():
-        lines.append(f"| {r['protocol']} | {r['geometry']} | {r['f_e']:.3f} ± {r['f_e_sd']:.3f} | "
+        lines.append(f"| {r['protocol']} | {r['geometry']} | {r['seed']} | {r['f_e']:.3f} ± {r['f_e_sd']:.3f} | "
                      f"{r['theta_e_deg']:.2f} ± {r['theta_e_sd']:.2f} |")
     failed = [r for r in runs if not r.get("ok")]
-    stopped = [r for r in runs if r.get("ok") and r.get("stopped")]
+    stopped = [r for r in runs if r.get("ok") and (r.get("stopped") or r.get("not_dumped"))]
     if stopped:
         lines += ["", "## Runs LIGGGHTS did not finish (their dumped stages are above)", ""]
         lines += [f"- {r['protocol']} {r['geometry']} seed {r['seed']}: {len(r['stages'])} of "
-                  f"{len(r['config']['pressures_pa'])} stages dumped; {r['stopped']}" for r in stopped]
+                  f"{len(r['config']['pressures_pa'])} stages dumped; "
+                  f"{r.get('stopped') or 'stopped by hand after its last dumped stage'}" for r in stopped]
     if failed:
         lines += ["", "## Runs that did not finish", ""]
-        lines += [f"- {r.get('protocol')} {r.get('geometry')} seed {r.get('seed')} {r.get('pressures_mpa', '')}: "
-                  f"{r['error'].splitlines()[0]}" for r in failed]
+        by_reason: dict[str, list[str]] = {}
+        for r in failed:
+            what = f"{r.get('protocol')} {r.get('geometry')} seed {r.get('seed')}"
+            what += f" ({', '.join(f'{p:g}' for p in r['pressures_mpa'])} MPa)" if r.get("pressures_mpa") else ""
+            by_reason.setdefault(r["error"].splitlines()[0], []).append(what)
+        lines += [f"- {reason}: {'; '.join(whats)}" for reason, whats in by_reason.items()]
     if (out_dir / "conclusion.md").is_file():
         lines += ["", "## Conclusion", "", "See [conclusion.md](conclusion.md) (written from these numbers)."]
     (out_dir / "README.md").write_text("\n".join(lines) + "\n")
