@@ -66,12 +66,12 @@ def settings_problem(ds: Dataset, s: InferenceSettings) -> Problem:
 
 #: our set-ups on the literal Eq. 12 (back-end keyword arguments of clarabel_.solve)
 OURS: dict[str, dict[str, Any]] = {
-    "ours: default": dict(),
-    "ours: direct, qdldl": dict(linear_solver="qdldl"),
-    "ours: aux, faer": dict(formulation="aux"),
+    "ours: default (direct, qdldl)": dict(),
+    "ours: direct, faer 1 thread": dict(linear_solver="faer"),
+    "ours: aux, faer": dict(formulation="aux", linear_solver="faer"),
     "ours: aux, qdldl": dict(formulation="aux", linear_solver="qdldl"),
-    "ours: direct, faer, step 0.99": dict(max_step_fraction=0.99),
-    "ours: direct, faer 2 threads": dict(max_threads=2),
+    "ours: direct, faer, step 0.99": dict(linear_solver="faer", max_step_fraction=0.99),
+    "ours: direct, faer 2 threads": dict(linear_solver="faer", max_threads=2),
 }
 
 

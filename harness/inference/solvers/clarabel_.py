@@ -178,7 +178,7 @@ def solve(
     max_iter: int = 200,
     time_limit: float | None = None,
     formulation: str = "direct",
-    linear_solver: str = "faer",
+    linear_solver: str = "qdldl",
     max_threads: int = 1,
     max_step_fraction: float = 0.95,
     verbose: bool = False,
@@ -186,9 +186,10 @@ def solve(
 ) -> Solution:
     """Solve with Clarabel. ``tol`` sets tol_gap_abs/rel and tol_feas; ``linear_solver``
     is Clarabel's direct_solve_method ("qdldl", "faer", ...). Defaults measured fastest on
-    591-648 particles (tests/benchmarks): "direct" formulation, faer on one thread (faer
-    on 2 threads was 2-3x slower, qdldl 1.5x); a step fraction of 0.95 instead of Clarabel's
-    0.99 cut the iterations of noisy literal solves from 18-19 to 14-15. Other keyword ``options`` are set on
+    the 591-sphere benchmark (python -m tests.benchmarks.compare, three same-run
+    comparisons on 2026-12-13): "direct" formulation with QDLDL, 1.12-1.20x faster than faer
+    on one thread (faer on 2 threads 3x slower); a step fraction of 0.95 instead of
+    Clarabel's 0.99 cut the iterations of noisy literal solves from 18-19 to 14-15. Other keyword ``options`` are set on
     clarabel.DefaultSettings by name."""
     import clarabel
 
