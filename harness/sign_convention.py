@@ -42,10 +42,20 @@ def tensile_fraction(stress_pa: np.ndarray) -> tuple[float, int, int, float]:
     return n_tensile / len(trace), n_tensile, len(trace), float(trace.mean())
 
 
-def stress_sign_problem(stress_pa: np.ndarray) -> tuple[str | None, str | None]:
-    """(error message, warning message) about the stresses' sign; each None when there is none."""
+def stress_sign_problem(stress_pa: np.ndarray, noise_sd_pa: float | None = None) -> tuple[str | None, str | None]:
+    """(error message, warning message) about the stresses' sign; each None when there is none.
+
+    ``noise_sd_pa``: the standard deviation of each diagonal stress component's noise, when
+    known. Very noisy stresses of a compressed packing can show a tensile mean trace by
+    chance; when the mean trace is within 4 standard errors (sqrt(3) sd / sqrt(n)) of zero,
+    noise alone explains it and the sign is only warned about."""
     frac, n_tensile, n, mean = tensile_fraction(stress_pa)
     what = (f"s11 + s22 + s33 > 0 for {n_tensile} of {n} particles, mean {mean:.3g} Pa")
+    noise_explains = bool(noise_sd_pa and np.isfinite(noise_sd_pa) and n
+                          and mean < 4 * np.sqrt(3) * noise_sd_pa / np.sqrt(n))
+    if frac > TENSILE_ERROR and mean > 0 and noise_explains:
+        return None, (f"the stresses are mostly tensile ({what}), but within the stress noise "
+                      f"(sd {noise_sd_pa:.3g} Pa) of a compressed packing; {CONVENTION}")
     if frac > TENSILE_ERROR and mean > 0:
         return (f"the stresses are mostly tensile ({what}); {CONVENTION}. If your data use compression "
                 "positive (common in geomechanics), negate s11 ... s12", None)

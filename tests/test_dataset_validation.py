@@ -368,3 +368,22 @@ def test_a_partly_tensile_packing_loads_with_a_loud_warning(copy, caplog):
         Dataset.load(copy)
     assert re.search(r"particles\.parquet: many stresses are tensile \(s11 \+ s22 \+ s33 > 0 for \d+ of \d+ "
                      r"particles.*Check the sign convention", caplog.text), caplog.text
+
+
+def test_a_tensile_mean_within_the_noise_is_only_warned_about():
+    """Very noisy stresses of a compressed packing (A ~ 50) can show a tensile mean trace by
+    chance: with the noise level known, that is a warning; without it, or far beyond the
+    noise, the wrong sign stops the run."""
+    from harness.sign_convention import stress_sign_problem
+
+    rng = np.random.default_rng(5)
+    n, sd = 591, 1.0e5                       # E = 1 GPa noise: sd E x 1e-4 per diagonal component
+    stress = np.zeros((n, 6))
+    stress[:, :3] = -0.01 * sd + sd * rng.standard_normal((n, 3))   # compressed, buried in noise
+    stress[:, :3] += 0.02 * sd               # a mean trace pushed just tensile, well inside the noise
+    frac = ((stress[:, :3].sum(axis=1)) > 0).mean()
+    assert frac > 0.5
+    error, warning = stress_sign_problem(stress, noise_sd_pa=sd)
+    assert error is None and "within the stress noise" in warning
+    assert stress_sign_problem(stress)[0] is not None           # noise unknown: refused
+    assert stress_sign_problem(np.abs(stress), noise_sd_pa=sd / 100)[0] is not None  # far beyond the noise

@@ -127,7 +127,7 @@ def read_measured(folder: str | Path) -> MeasuredData:
         stress[partial] = np.nan
     if np.isnan(stress).any(axis=1).all():
         raise MeasuredDataError(f"{pt.path}: every particle's stress is blank; the inference needs stresses")
-    sign_error, sign_warning = stress_sign_problem(stress)
+    sign_error, sign_warning = stress_sign_problem(stress, cfg.stress_noise_sd_pa[0])
     if sign_error:
         raise MeasuredDataError(f"{pt.path}: {sign_error}")
     if sign_warning:
