@@ -118,7 +118,7 @@ def class_table(res: MeasuredResult) -> pd.DataFrame:
                      "lo": lo, "n_contacts": int(sel.sum()),
                      "magnitude_sd_over_mean": float(mc.magnitude_sd_n[sel].mean() / mean) if sel.any() else np.nan,
                      "magnitude_rmse_over_mean": float(mc.magnitude_rmse_n[sel].mean() / mean) if sel.any() else np.nan,
-                     "direction_sd_deg": float(mc.direction_sd_deg[sel].mean()) if sel.any() else np.nan})
+                     "direction_sd_deg": _nanmean(mc.direction_sd_deg[sel])})
     return pd.DataFrame(rows)
 
 
@@ -229,3 +229,10 @@ def report_markdown(res: MeasuredResult, figs: dict[str, Path]) -> str:
             "- `force_network.vtk`: ParaView (legacy VTK PolyData) lines with the forces as cell data",
             "- `estimate.json`: every number above", ""]
     return "\n".join(out)
+
+
+def _nanmean(values: np.ndarray) -> float:
+    """Mean over the contacts that have a value (the direction spread is NaN where the
+    inferred force has no direction); NaN when none has."""
+    values = values[np.isfinite(values)]
+    return float(values.mean()) if len(values) else float("nan")
