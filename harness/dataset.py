@@ -168,4 +168,4 @@ class Dataset:
     def load(cls, folder: str | Path) -> "Dataset":
         """Read and validate a dataset folder (README "Dataset format"); a violation raises
         DatasetError naming the file, row, column and rule."""
-        return read_dataset(folder)
+        return read_dataset(folder, cls)

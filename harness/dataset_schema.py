@@ -231,10 +231,10 @@ def _unit_vectors(table: Table, names: tuple[str, str, str], what: str) -> np.nd
     return v
 
 
-def read_dataset(folder: str | Path):
-    """Read and validate a dataset folder (README, "Dataset format"); return the Dataset."""
-    from .dataset import Dataset
-
+def read_dataset(folder: str | Path, dataset_type: type):
+    """Read and validate a dataset folder (README, "Dataset format"); return it as a
+    ``dataset_type`` (harness.dataset.Dataset, which passes itself: the schema does not
+    import the data model it fills)."""
     folder = Path(folder)
     if not folder.is_dir():
         raise DatasetError(f"{folder}: not a dataset folder (no such folder)")
@@ -350,7 +350,7 @@ def read_dataset(folder: str | Path):
         message = force_sign_problem(force[measured], normal[measured])
         if message:
             raise DatasetError(f"{ct.path}: {message}")
-    return Dataset(
+    return dataset_type(
         particle_id=pid, centre_m=centre, radius_m=radius, volume_m3=volume, stress_pa=stress,
         contact_p=p, contact_q=q, contact_wall=w, contact_point_m=point, contact_normal=normal,
         contact_friction=mu, force_n=force, contact_virtual=virtual, wall_name=wall_name,
