@@ -114,9 +114,7 @@ def _eq12(measured: Dataset, settings: dict[str, Any], **fixed: Any) -> MethodRe
     sol = res.solution
     info = {"solver": sol.solver, "solver_version": sol.solver_version, "formulation": sol.formulation,
             "objective": sol.objective, "native_status": sol.native_status}
-    for key in ("attempt", "degenerate"):
-        if getattr(sol, key, None) not in (None, ""):
-            info[key] = getattr(sol, key)
+    info.update(attempt=sol.attempt, attempts=list(sol.attempts), degenerate=bool(sol.degenerate))
     return MethodResult(sol.forces_n, sol.status, sol.solve_seconds, sol.iterations, info)
 
 

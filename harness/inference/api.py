@@ -82,6 +82,7 @@ class InferenceResult:
         out: dict[str, Any] = {
             "status": s.status, "native_status": s.native_status, "solver": s.solver,
             "solver_version": s.solver_version, "formulation": s.formulation,
+            "attempt": s.attempt, "attempts": list(s.attempts), "degenerate": s.degenerate,
             "iterations": s.iterations, "build_seconds": s.build_seconds,
             "solve_seconds": s.solve_seconds, "objective": s.objective,
             "objective_terms": {"eq_N_m": s.objective_terms[0], "st_N_m": s.objective_terms[1]},

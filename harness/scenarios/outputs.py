@@ -67,7 +67,9 @@ def tidy_frame(scenario: Scenario, records: list[PointRecord]) -> pd.DataFrame:
         row.update({"chain": chain_text(p.chain), "seed": p.seed, "ok": rec.ok,
                     "status": out.get("status", "error"),
                     "in_means": rec.ok and out.get("status") in OPTIMAL, "failure": out.get("error", ""),
-                    "cached": rec.cached, "elapsed_s": out.get("elapsed_s", np.nan)})
+                    "cached": rec.cached, "elapsed_s": out.get("elapsed_s", np.nan),
+                    "solve_attempt": out.get("info", {}).get("attempt", ""),
+                    "degenerate": bool(out.get("info", {}).get("degenerate", False))})
         row.update(out.get("metrics", {}))
         rows.append(row)
     return pd.DataFrame(rows)
