@@ -7,6 +7,7 @@ import json
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pandas as pd
 
 from ..analysis.regression_fit import report_lines as regression_report_lines
@@ -166,17 +167,52 @@ def write_report(results_dir: Path, scenarios_dir: Path, out: Path) -> Path:
             n = sum(v for k, v in p.get("solver_status_counts", {}).items() if k not in ("optimal", "ok"))
             if n:
                 left_out[s.name] = n
-    head += [f"**Points not optimal** (left out of every mean and fit, shown in their cells): "
+    head += [f"**Points not optimal** (left out of every mean and fit, shown in their cells; each cell and its "
+             f"reason in [the last section](#points-not-optimal)): "
              f"{sum(left_out.values())}" + (" — " + ", ".join(f"{k}: {v}" for k, v in left_out.items())
                                             if left_out else "") + ".", ""]
     head += [f"Summed point compute time over all scenarios (cold cache, one core, shared points counted in "
              f"each scenario): {cold:.0f} s.", "", "## Contents", ""]
     head += [f"- [{s.paper_ref or s.name}: {s.title}](#{_anchor(s)})" for s in scenarios] + [""]
     body = [scenario_section(s, results_dir / s.name, comparison) for s in scenarios]
-    body += [published_differences_section(results_dir, comparison)]
+    body += [published_differences_section(results_dir, comparison), not_optimal_section(scenarios, results_dir)]
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text("\n".join(head + body))
     return out
+
+
+def not_optimal_section(scenarios: list[Scenario], results_dir: Path) -> str:
+    """Every cell with points whose solve was not optimal, with the status and its reason."""
+    out = ["## Points not optimal", "",
+           "Each was tried with every attempt of the fallback chain (`harness/inference/attempts.py`: the "
+           "caller's set-up, wider equilibration, block scaling, both, the aux formulation with QDLDL) and is "
+           "left out of its cell's mean; `tidy.csv` has every point with its `status`.", ""]
+    rows = []
+    for s in scenarios:
+        path = results_dir / s.name / "tidy.csv"
+        if s.kind == "dem" or not path.is_file():
+            continue
+        tidy = pd.read_csv(path)
+        bad = tidy[~tidy["status"].isin(["optimal", "ok"])]
+        if bad.empty:
+            continue
+        axes = [a for a in s.axes if a in bad.columns]
+        for key, g in bad.groupby(axes + ["status"], sort=False, dropna=False):
+            key = key if isinstance(key, tuple) else (key,)
+            cell = ", ".join(f"{a} = {v}" for a, v in zip(axes, key[:-1])) or "all"
+            total = len(tidy[np.logical_and.reduce([tidy[a] == v for a, v in zip(axes, key[:-1])])]) if axes else len(tidy)
+            rows.append(f"- `{s.name}` ({cell}): {len(g)} of {total} `{key[-1]}` — {_not_optimal_reason(g)}")
+    return "\n".join(out + (rows or ["None."]) + [""])
+
+
+def _not_optimal_reason(points: pd.DataFrame) -> str:
+    chain = " ".join(points.get("chain", pd.Series(dtype=str)).astype(str))
+    method = " ".join(points.get("inference_method_name", pd.Series(dtype=str)).astype(str))
+    if "origin_shift" in chain and "method2" in method:
+        return ("method 2 after the 1 km origin shift: its rows are ~1e6 apart, and no attempt reaches the optimum "
+                "in double precision (with exact stresses the objective at f_GT is 6e-8 N m, every attempt ends "
+                "between 1e-6 and 1.6e-5); an ill-conditioned method, not a failure of this solver alone")
+    return "no attempt of the fallback chain reached an optimum"
 
 
 def published_differences_section(results_dir: Path, comparison: pd.DataFrame) -> str:
