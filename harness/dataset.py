@@ -2,7 +2,9 @@
 
 On disk a dataset is a folder of three Parquet tables and a JSON sidecar
 (documented in README.md, readable with pandas alone):
-particles.parquet, contacts.parquet, walls.parquet, dataset.json.
+particles.parquet, contacts.parquet, walls.parquet, dataset.json. ``save(lean=True)``
+(the shipped ground truth) leaves out the columns the reader derives bit for bit
+(harness.derived_columns).
 """
 
 from __future__ import annotations
@@ -19,6 +21,7 @@ import pandas as pd
 from .atomic import atomic_folder
 from .conventions import WALL
 from .dataset_schema import FORMAT_VERSION, STRESS_COLUMNS, DatasetError, read_dataset
+from .derived_columns import derivable
 from .parquet_files import write_parquet
 from .table_checks import positions_in
 
@@ -26,7 +29,26 @@ from .table_checks import positions_in
 DATASET_FILES = frozenset({"particles.parquet", "contacts.parquet", "walls.parquet", "dataset.json",
                            "particles.csv", "contacts.csv", "walls.csv", "thermo.csv.gz"})
 
-__all__ = ["Dataset", "DatasetError", "FORMAT_VERSION", "STRESS_COLUMNS", "positions_in"]
+#: the array fields of a Dataset (what bit_differences compares)
+ARRAY_FIELDS = ("particle_id", "centre_m", "radius_m", "volume_m3", "stress_pa", "contact_p", "contact_q",
+                "contact_wall", "contact_point_m", "contact_normal", "contact_friction", "force_n", "contact_virtual",
+                "wall_normal", "wall_point_m")
+
+__all__ = ["ARRAY_FIELDS", "Dataset", "DatasetError", "FORMAT_VERSION", "STRESS_COLUMNS", "bit_differences",
+           "positions_in"]
+
+
+def bit_differences(a: "Dataset", b: "Dataset") -> list[str]:
+    """The fields in which two datasets differ: arrays compared as raw bytes with dtype and
+    shape (so NaN payloads and -0.0 count), wall names and meta by equality."""
+    bad = [k for k in ARRAY_FIELDS if not _same_bits(getattr(a, k), getattr(b, k))]
+    return bad + [k for k in ("wall_name", "meta") if getattr(a, k) != getattr(b, k)]
+
+
+def _same_bits(x: np.ndarray | None, y: np.ndarray | None) -> bool:
+    if x is None or y is None:
+        return x is None and y is None
+    return x.dtype == y.dtype and x.shape == y.shape and x.tobytes() == y.tobytes()
 
 
 @dataclass(frozen=True)
@@ -113,12 +135,16 @@ class Dataset:
 
     # ---- on-disk format -------------------------------------------------------------
 
-    def save(self, folder: str | Path) -> Path:
+    def save(self, folder: str | Path, *, lean: bool = False) -> Path:
         """Write the dataset to ``folder`` and return it.
 
         The files are written into a temporary sibling folder that then replaces ``folder``
         whole (harness.atomic), so a killed writer leaves the old dataset or the new one.
         An existing ``folder`` that holds anything but a dataset's files is refused.
+        ``lean`` (the shipped ground truth) leaves out the contact normals, contact points
+        and stresses where the reader's rules (harness.derived_columns) give them back bit
+        for bit (harness.derived_columns.derivable); the written folder is then read back and
+        those arrays compared bit for bit with this dataset's before it replaces ``folder``.
         """
         folder = Path(folder)
         if folder.is_dir():
@@ -126,18 +152,29 @@ class Dataset:
             if foreign:
                 raise DatasetError(f"{folder}: exists and holds more than a dataset ({', '.join(foreign[:3])}"
                                    f"{' ...' if len(foreign) > 3 else ''}); not replacing it")
+        leave_out = derivable(self) if lean else frozenset()
         with atomic_folder(folder) as tmp:
-            self._write(tmp)
+            self._write(tmp, leave_out)
+            if leave_out:
+                back = Dataset.load(tmp)
+                fields = {"normal": "contact_normal", "point": "contact_point_m", "stress": "stress_pa"}
+                differ = [fields[g] for g in sorted(leave_out)
+                          if not _same_bits(getattr(self, fields[g]), getattr(back, fields[g]))]
+                if differ:  # a rule the writer checked and the reader does not follow: never expected
+                    raise RuntimeError(f"{folder}: the columns left out do not read back bit for bit "
+                                       f"({', '.join(differ)})")
         return folder
 
-    def _write(self, folder: Path) -> None:
-        """Write the four files of the on-disk format into ``folder`` (which exists)."""
+    def _write(self, folder: Path, leave_out: frozenset[str] = frozenset()) -> None:
+        """Write the four files of the on-disk format into ``folder`` (which exists), without
+        the derivable column groups named in ``leave_out`` ("normal", "point", "stress")."""
         particles = pd.DataFrame(
             {"id": self.particle_id, "x": self.centre_m[:, 0], "y": self.centre_m[:, 1],
              "z": self.centre_m[:, 2], "radius": self.radius_m, "volume": self.volume_m3}
         )
-        for k, name in enumerate(STRESS_COLUMNS):
-            particles[name] = self.stress_pa[:, k]
+        if "stress" not in leave_out:
+            for k, name in enumerate(STRESS_COLUMNS):
+                particles[name] = self.stress_pa[:, k]
         p_ids, q_ids, wall_names = self.contact_bodies()
         contacts = pd.DataFrame(
             {
@@ -148,6 +185,8 @@ class Dataset:
                 "nz": self.contact_normal[:, 2], "mu": self.contact_friction,
             }
         )
+        contacts = contacts.drop(columns=[*("xyz" if "point" in leave_out else ""),
+                                          *(("nx", "ny", "nz") if "normal" in leave_out else ())])
         if self.force_n is not None:
             contacts["fx"], contacts["fy"], contacts["fz"] = self.force_n.T
         if self.contact_virtual is not None:

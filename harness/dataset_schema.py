@@ -4,7 +4,10 @@ Layered as the measured-data reader: find the files -> parse ``dataset.json`` ->
 table and check its columns against :data:`SCHEMA` (names, types) -> convert and check
 values row-wise with boolean masks (finite, positive, unit normals, ids) -> resolve the
 bodies of each contact -> check the geometry (self-contacts, duplicates, normals into
-p, contact points near both surfaces) -> counts and sign convention. The first
+p, contact points near both surfaces) -> counts and sign convention. Columns marked
+``derived`` may be left out (the shipped ground truth leaves them out): the reader then
+computes them from the others with the rules of :mod:`harness.derived_columns`, bit for
+bit as the DEM assembler did; a file that has them keeps its own values. The first
 violation raises :class:`DatasetError` (a ``UserError``: exit code 2) naming the file,
 the row (and particle or contact), the column and the rule; nothing invalid reaches a
 solver. :func:`schema_markdown` renders the schema as the README's table.
@@ -23,6 +26,7 @@ import numpy as np
 import pandas as pd
 
 from .conventions import VOIGT, WALL
+from .derived_columns import NORMAL_RULE, POINT_RULE, STRESS_RULE, contact_normals, contact_points, contact_stresses
 from .errors import UserError
 from .sign_convention import force_sign_problem, stress_sign_problem
 from .table_checks import (Table, did_you_mean, find_table, first_duplicates, pair_keys, positions_in, read_frame, show,
@@ -53,10 +57,13 @@ class Column:
     unit: str
     rule: str
     required: bool = True
+    #: how the reader computes the column when the file leaves it out ("" = it cannot);
+    #: columns with the same rule come together: all of them or none
+    derived: str = ""
 
 
-def _xyz(prefix: str, unit: str, rule: str, required: bool = True) -> tuple[Column, ...]:
-    return tuple(Column(f"{prefix}{c}", "float64", unit, rule, required) for c in "xyz")
+def _xyz(prefix: str, unit: str, rule: str, required: bool = True, derived: str = "") -> tuple[Column, ...]:
+    return tuple(Column(f"{prefix}{c}", "float64", unit, rule, required and not derived, derived) for c in "xyz")
 
 
 SCHEMA: dict[str, tuple[Column, ...]] = {
@@ -66,15 +73,16 @@ SCHEMA: dict[str, tuple[Column, ...]] = {
         Column("radius", "float64", "m", "finite, > 0"),
         Column("volume", "float64", "m³", "finite, > 0"),
         *(Column(s, "float64", "Pa", "Voigt order; finite or NaN (= missing); tension positive: "
-                 "a compressed packing has negative normal stresses") for s in STRESS_COLUMNS),
+                 "a compressed packing has negative normal stresses", False, STRESS_RULE) for s in STRESS_COLUMNS),
     ),
     "contacts": (
         Column("p", "int64", "", "a particle id"),
         Column("q", "int64", "", "a particle id other than p, or -1 for a wall; one contact per pair of bodies"),
         Column("wall", "string", "", "a name in the walls table when q = -1, else empty"),
         *_xyz("", "m", f"contact point; finite, within {POINT_TOLERANCE:g} radii of the surface of p and of "
-                       "q (of the wall's plane)"),
-        *(Column(f"n{c}", "float64", "", "unit normal (to 1e-6) pointing into p; finite") for c in "xyz"),
+                       "q (of the wall's plane)", derived=POINT_RULE),
+        *(Column(f"n{c}", "float64", "", "unit normal (to 1e-6) pointing into p; finite", False, NORMAL_RULE)
+          for c in "xyz"),
         Column("mu", "float64", "", "friction coefficient used in the constraints; finite, >= 0"),
         *_xyz("f", "N", "the force on p by q; all three or none (measured data); finite; repulsive "
                         "(f . n > 0) for most contacts", required=False),
@@ -110,15 +118,17 @@ def schema_markdown() -> str:
         groups: list[list[Column]] = []
         for c in columns:
             last = groups[-1][0] if groups else None
-            if last is not None and (last.dtype, last.unit, last.rule, last.required) == (c.dtype, c.unit, c.rule, c.required):
+            if last is not None and (last.dtype, last.unit, last.rule, last.required, last.derived) == (
+                    c.dtype, c.unit, c.rule, c.required, c.derived):
                 groups[-1].append(c)
             else:
                 groups.append([c])
         for g in groups:
             c = g[0]
             names = " ".join(f"`{x.name}`" for x in g)
-            lines.append(f"| `{table}.parquet` | {names} | {c.dtype} | {c.unit} | "
-                         f"{'' if c.required else 'optional; '}{c.rule} |")
+            rule = f"{'' if c.required or c.derived else 'optional; '}{c.rule}"
+            rule += f"; **derived when absent**: {c.derived}" if c.derived else ""
+            lines.append(f"| `{table}.parquet` | {names} | {c.dtype} | {c.unit} | {rule} |")
     for key, kind, unit, rule, required in SIDECAR_KEYS:
         lines.append(f"| `{SIDECAR}` | `{key}` | {kind} | {unit} | {'required; ' if required else ''}{rule} |")
     return "\n".join(lines) + "\n"
@@ -187,6 +197,11 @@ def _read(folder: Path, kind: str, counts: dict[str, int], required: bool = True
         if c.required and c.name not in frame.columns:
             raise DatasetError(f"{path}: missing column {c.name!r}{did_you_mean(c.name, unknown)}; the {kind} "
                                f"table needs {', '.join(x.name for x in columns if x.required)}")
+    for group in derived_groups(kind):
+        absent = [c for c in group if c not in frame.columns]
+        if 0 < len(absent) < len(group):
+            raise DatasetError(f"{path}: missing column {absent[0]!r}{did_you_mean(absent[0], unknown)}; give all of "
+                               f"{', '.join(group)} or none of them (then they are derived from the other columns)")
     for col in unknown:
         hint = did_you_mean(col, [k for k in known if k not in frame.columns])
         if hint:  # a probable misspelling of an optional column is an error, not a silent skip
@@ -204,6 +219,19 @@ def _read(folder: Path, kind: str, counts: dict[str, int], required: bool = True
         raise DatasetError(f"{path}: {len(frame)} rows, but {SIDECAR} says counts.{kind} = {counts[kind]} "
                            "(a truncated or mixed-up table?)")
     return table
+
+
+def derived_groups(kind: str) -> list[tuple[str, ...]]:
+    """The columns of table ``kind`` the reader derives when absent, grouped by rule (all or none)."""
+    groups: dict[str, list[str]] = {}
+    for c in SCHEMA[kind]:
+        if c.derived:
+            groups.setdefault(c.derived, []).append(c.name)
+    return [tuple(g) for g in groups.values()]
+
+
+def _has(table: Table, columns) -> bool:
+    return all(c in table.frame.columns for c in columns)
 
 
 def _integers(table: Table, column: str) -> np.ndarray:
@@ -259,7 +287,8 @@ def read_dataset(folder: str | Path, dataset_type: type):
     radius, volume = pt.numbers("radius"), pt.numbers("volume")
     pt.fail(radius <= 0, lambda r: f"column 'radius': {show(radius[r])} m; a radius must be > 0")
     pt.fail(volume <= 0, lambda r: f"column 'volume': {show(volume[r])} m³; a volume must be > 0")
-    stress = np.column_stack([pt.numbers(c, allow_blank=True) for c in STRESS_COLUMNS])
+    stress = (np.column_stack([pt.numbers(c, allow_blank=True) for c in STRESS_COLUMNS])
+              if _has(pt, STRESS_COLUMNS) else None)  # None: derived from the forces below
 
     # ---- walls
     wt = _read(folder, "walls", counts, required=False)
@@ -308,10 +337,22 @@ def read_dataset(folder: str | Path, dataset_type: type):
     dup, earlier = first_duplicates(pair_keys(p, q, is_wall, w))
     ct.fail(dup, lambda r: f"a second contact between the same bodies (first at {ct.place(int(earlier[r]))})")
 
-    # ---- contacts: geometry
-    point = np.column_stack([ct.numbers(c) for c in "xyz"])
-    normal = _unit_vectors(ct, ("nx", "ny", "nz"), "normal")
+    # ---- contacts: geometry (normals, then points, derived when the file leaves them out)
     qq = np.where(is_wall, 0, q)
+    if _has(ct, ("nx", "ny", "nz")):
+        normal = _unit_vectors(ct, ("nx", "ny", "nz"), "normal")
+    else:
+        with np.errstate(all="ignore"):
+            normal = contact_normals(centre, p, qq, is_wall, w, wall_normal)
+        ct.fail(~(np.abs(np.linalg.norm(normal, axis=1) - 1) <= UNIT_TOLERANCE),
+                "no normal (nx, ny, nz) in the file, and the centres of p and q give none (they coincide)")
+    if _has(ct, "xyz"):
+        point = np.column_stack([ct.numbers(c) for c in "xyz"])
+    else:
+        with np.errstate(all="ignore"):
+            point = contact_points(centre, radius, p, qq, is_wall, w, normal, wall_point, wall_normal)
+        ct.fail(~np.isfinite(point).all(axis=1), "no contact point (x, y, z) in the file, and the one derived "
+                                                 "from the centres and radii is not a finite number")
     towards = np.where(is_wall[:, None], centre[p] - point, centre[p] - centre[qq])
     backwards = np.einsum("ij,ij->i", normal, towards) <= 0
     ct.fail(backwards & ~is_wall, "normal (nx, ny, nz) does not point into p (from q towards p)")
@@ -339,6 +380,15 @@ def read_dataset(folder: str | Path, dataset_type: type):
         if len(force_cols) < 3:
             raise DatasetError(f"{ct.path}: give all of fx, fy, fz or none of them (found {', '.join(force_cols)})")
         force = np.column_stack([ct.numbers(c) for c in force_cols])
+
+    if stress is None:
+        if force is None:
+            raise DatasetError(f"{pt.path}: no stresses ({', '.join(STRESS_COLUMNS)}), and no forces (fx, fy, fz) "
+                               f"in {ct.name} to derive them from")
+        with np.errstate(all="ignore"):
+            stress = contact_stresses(centre, volume, p, q, point, force)
+        pt.fail(~np.isfinite(stress).all(axis=1), "no stresses (s11 ... s12) in the file, and the ones derived "
+                                                  "from the contact forces are not finite numbers")
 
     # ---- conventions
     error, warning = stress_sign_problem(stress)

@@ -19,7 +19,7 @@ import pandas as pd
 import pytest
 
 from harness.dataset import Dataset, DatasetError
-from harness.dataset_schema import SCHEMA, schema_markdown
+from harness.dataset_schema import SCHEMA, STRESS_COLUMNS, schema_markdown
 from harness.errors import UserError
 from harness.measured.errors import MeasuredDataError
 from harness.measured.reader import read_measured
@@ -35,10 +35,10 @@ def original() -> Dataset:
 
 
 @pytest.fixture
-def copy(tmp_path) -> Path:
-    target = tmp_path / SOURCE.name
-    shutil.copytree(SOURCE, target)
-    return target
+def copy(tmp_path, original) -> Path:
+    """The shipped dataset with every column written out (the shipped files leave out the
+    derivable ones; tests/test_dataset_encoding.py covers those)."""
+    return original.save(tmp_path / SOURCE.name)
 
 
 def edit(folder: Path, table: str, change) -> None:
@@ -175,6 +175,18 @@ def _unknown_wall(folder):
     return r, c.iloc[r]
 
 
+def _coincident_centres(folder):
+    """Particle q of a pair contact moved onto p's centre, in a file without normals."""
+    r, c = pair_row(folder, 5)
+    edit(folder, "contacts", lambda f: f.drop(columns=["nx", "ny", "nz"]))
+
+    def change(f):
+        at_p, at_q = f.index[f["id"] == c["p"]][0], f.index[f["id"] == c["q"]][0]
+        f.loc[at_q, ["x", "y", "z"]] = f.loc[at_p, ["x", "y", "z"]].to_numpy(float)
+    edit(folder, "particles", change)
+    return r, c
+
+
 def _duplicate_contact(folder):
     def change(f):
         return pd.concat([f, f.iloc[[7]]], ignore_index=True)
@@ -195,7 +207,7 @@ CASES = [
     ("invalid json", _write_json('{"name": "x", "materials": {"youngs_modulus_pa": 1e9,'),
      r"dataset\.json, line 1 column \d+: not valid JSON"),
     ("missing column", lambda f: edit(f, "contacts", lambda c: c.drop(columns="nz")),
-     r"contacts\.parquet: missing column 'nz'; the contacts table needs p, q, wall, x, y, z, nx, ny, nz, mu"),
+     r"contacts\.parquet: missing column 'nz'; give all of nx, ny, nz or none of them \(then they are derived"),
     ("nan centre", lambda f: edit(f, "particles", _set("particles", "y", 2, np.nan)),
      P + r": column 'y': missing or NaN value"),
     ("negative radius", lambda f: edit(f, "particles", _set("particles", "radius", 2, -3e-4)),
@@ -216,6 +228,17 @@ CASES = [
     ("unknown body", lambda f: edit(f, "contacts", _set("contacts", "p", 3, 12345)),
      r"contacts\.parquet, row 4 \(contact p=12345, q=-?\d+\): column 'p': 12345 is not a particle id of particles\.parquet"),
     # -- every other rule
+    ("missing required column", lambda f: edit(f, "contacts", lambda c: c.drop(columns="mu")),
+     r"contacts\.parquet: missing column 'mu'; the contacts table needs p, q, wall, mu$"),
+    ("one stress missing", lambda f: edit(f, "particles", lambda c: c.drop(columns="s13")),
+     r"particles\.parquet: missing column 's13'; give all of s11, s22, s33, s23, s13, s12 or none of them"),
+    ("no stresses, no forces", lambda f: edit(f, "particles", lambda c: c.drop(columns=list(STRESS_COLUMNS))) or edit(
+        f, "contacts", lambda c: c.drop(columns=["fx", "fy", "fz"])),
+     r"particles\.parquet: no stresses \(s11, s22, s33, s23, s13, s12\), and no forces \(fx, fy, fz\) in "
+     r"contacts\.parquet to derive them from"),
+    ("coincident centres, no normals", _coincident_centres,
+     r"contacts\.parquet, row {row} \(contact p={p}, q={q}\): no normal \(nx, ny, nz\) in the file, and the "
+     r"centres of p and q give none \(they coincide\)"),
     ("incomplete json", _drop_meta("youngs_modulus_pa"),
      r"dataset\.json: key 'materials\.youngs_modulus_pa' is missing \(number, Pa; finite, > 0\)"),
     ("json not an object", _write_json("[1, 2]\n"), r"dataset\.json: must hold a JSON object"),

@@ -17,6 +17,7 @@ import numpy as np
 
 from ..conventions import WALL
 from ..dataset import Dataset, positions_in
+from ..derived_columns import pair_normals, pair_points, wall_points
 from ..io.liggghts_dump import DumpFormatError, DumpFrame, read_last_frame
 from ..operators import stresses_from_forces
 from .config import DemConfig
@@ -67,11 +68,9 @@ def assemble_stage(stage_dir: Path, cfg: DemConfig, wall_positions: dict[str, fl
     p_pair = _indices(pairs, _cols(pairs, "pgl", PAIR["id_i"]), ids, "atom id")
     q_pair = _indices(pairs, _cols(pairs, "pgl", PAIR["id_j"]), ids, "atom id")
     f_pair = _cols(pairs, "pgl", PAIR["force"])
-    d = centre[p_pair] - centre[q_pair]
-    dist = np.linalg.norm(d, axis=1)
-    n_pair = d / dist[:, None]
-    overlap = radius[p_pair] + radius[q_pair] - dist
-    x_pair = centre[p_pair] - (radius[p_pair] - overlap / 2)[:, None] * n_pair
+    # the rules the dataset reader derives the normals and points with when a file leaves them out
+    n_pair, dist = pair_normals(centre, p_pair, q_pair)
+    x_pair = pair_points(centre, radius, p_pair, q_pair, n_pair, dist)
 
     # wall contacts, summed over the triangles of one wall
     p_wall = _indices(walls, _cols(walls, "wgl", WALLC["id"]), ids, "atom id")
@@ -90,9 +89,7 @@ def assemble_stage(stage_dir: Path, cfg: DemConfig, wall_positions: dict[str, fl
     for k, w in enumerate(WALLS):
         wall_point[k, wall(w).axis] = level[k]
     n_w = wall_normal[mesh_w]
-    x_w = centre[p_w].copy()
-    axis = np.array([wall(w).axis for w in WALLS])[mesh_w]
-    x_w[np.arange(len(key)), axis] = level[mesh_w]
+    x_w = wall_points(centre, p_w, wall_point, wall_normal, mesh_w)  # the centre with the wall's coordinate
     if cfg.friction_pw == 0.0:
         f_wall = np.sum(f_wall * n_w, axis=1, keepdims=True) * n_w
 

@@ -101,7 +101,7 @@ def _build_one(variant: str | None, cfg: DemConfig, out_dir: Path, cache_dir: Pa
         target = out_dir / name
         suffix = "" if len(attempts) == 1 else f".attempt{ds.meta['loading']['attempt']}"
         loading = {**ds.meta["loading"], "thermo": f"../{THERMO_DIR}/{run_name(cfg, variant)}{suffix}.parquet"}
-        ds.replace(meta={**ds.meta, "name": name, "loading": loading}).save(target)
+        ds.replace(meta={**ds.meta, "name": name, "loading": loading}).save(target, lean=True)
         names.append(name)
     left_out = {dataset_name(cfg, cfg.pressures_pa[s], variant): why for s, why in result.missing.items()}
     return names, left_out
