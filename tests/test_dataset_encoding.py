@@ -108,6 +108,15 @@ def test_an_assembled_dem_stage_saves_lean_bit_for_bit(tmp_path, small):
     assert derived.tobytes() == stresses_from_forces(small, small.force_n).tobytes()
 
 
+def test_every_shipped_dataset_is_lean():
+    """The shipped files leave the derivable columns out (the reader derives them; their
+    bits are those of the full files: test_lean_files_read_back_bit_for_bit)."""
+    for r in shipped_datasets():
+        folder = SHIPPED / r["name"]
+        for table, columns in DERIVED.items():
+            assert not set(columns) & set(_columns(folder, table)), (r["name"], table)
+
+
 def test_given_columns_keep_their_values(tmp_path, small):
     """A file with normals, points and stresses (measured data, or values that the rules do
     not reproduce) is read as written, never recomputed; a lean save keeps such columns."""
