@@ -2,9 +2,10 @@
 solver that reached it (benchmark-validity issue, section 1).
 
 One noisy problem (uniaxial E = 1 GPa, 0.1 MPa, 591 spheres, stress noise x 1, seed 0)
-solved by three set-ups that stop at different iterates of the same optimum: Clarabel
+solved by four set-ups that stop at different iterates of the same optimum: Clarabel
 with the auxiliary-residual formulation and QDLDL, Clarabel "direct" with faer, and the
-CVXPY model (its own conic form, Clarabel inside). Under noise the literal Eq. 12 zeroes
+CVXPY model (its own conic form, Clarabel inside), and the structured interior point
+(normal equations, MKL Pardiso). Under noise the literal Eq. 12 zeroes
 ~3.5 % of the contacts exactly, and the direction of those zero vectors is the solver's
 noise: with theta_e over every contact whose true force is non-zero (the rule before
 spec section 7 changed), these three set-ups gave 13.24, 13.31 and 12.07 deg at equal
@@ -31,6 +32,7 @@ DEG_TOL = 0.05
 FRACTION_TOL = 1e-4
 
 SETUPS = {
+    "ipm (the default)": InferenceSettings(solver="ipm"),
     "clarabel aux/qdldl": InferenceSettings(solver_options=(("formulation", "aux"),
                                                             ("linear_solver", "qdldl"))),
     "clarabel direct/faer": InferenceSettings(solver_options=(("formulation", "direct"),

@@ -22,7 +22,8 @@ log = logging.getLogger(__name__)
 @dataclass(frozen=True)
 class InferenceSettings:
     """What to solve and how. ``lam`` None means the method's default (1; none for
-    method 1). ``tol``: solver tolerance (gap and feasibility). ``solver_options``:
+    method 1). ``solver``: a back-end name ("auto": the structured interior point where it
+    applies, else Clarabel; harness.inference.solvers.auto). ``tol``: solver tolerance (gap and feasibility). ``solver_options``:
     extra back-end keywords as (name, value) pairs, e.g. (("linear_solver", "qdldl"),)."""
 
     method: int = 3
@@ -31,7 +32,7 @@ class InferenceSettings:
     objective: Objective = "norm"
     cone: Cone = "soc"
     facets: int = 8
-    solver: str = "clarabel"
+    solver: str = "auto"
     tol: float = 1e-8
     max_iter: int | None = None
     solver_options: tuple[tuple[str, Any], ...] = ()

@@ -1,7 +1,7 @@
 """The fallback chain: a solve that does not reach an optimum is retried with other
 settings of the same problem, each of which leaves the optimiser unchanged.
 
-    solution = solve_with_fallback(problem, "clarabel", {"tol": 1e-8})
+    solution = solve_with_fallback(problem, "auto", {"tol": 1e-8})
 
 The first attempt is the caller's own set-up; the next ones are only tried after a
 non-optimal status. The returned Solution names the attempt that gave it
@@ -26,7 +26,8 @@ import numpy as np
 
 from .problem import Problem
 from .solution import Solution
-from .solvers import get_solver
+from .solvers import DEFAULT_SOLVER, get_solver
+from .solvers.auto import COMMON_OPTIONS, choose
 from .solvers.common import pyramid_rows
 
 log = logging.getLogger(__name__)
@@ -34,12 +35,14 @@ log = logging.getLogger(__name__)
 
 @dataclass(frozen=True)
 class Attempt:
-    """One set-up: back-end keyword overrides, and whether the problem is block-scaled
-    (Problem.block_scaled: one scalar per norm, the optimiser unchanged)."""
+    """One set-up: back-end keyword overrides, whether the problem is block-scaled
+    (Problem.block_scaled: one scalar per norm, the optimiser unchanged), and the back-end
+    (None: the caller's; another one gets only the caller's COMMON_OPTIONS)."""
 
     label: str
     options: dict[str, Any] = field(default_factory=dict)
     block_scaled: bool = False
+    solver: str | None = None
 
 
 #: Clarabel retries, in order. Clarabel bounds its equilibration to [1e-4, 1e4] by default,
@@ -63,12 +66,20 @@ CLARABEL_CHAIN: tuple[Attempt, ...] = (
     Attempt("aux/qdldl", dict(formulation="aux", linear_solver="qdldl")),
 )
 
-#: back-end name -> its retries (a back-end absent here gets no retry)
-DEFAULT_CHAIN: dict[str, tuple[Attempt, ...]] = {"clarabel": CLARABEL_CHAIN}
+#: back-end name -> its retries (a back-end absent here gets no retry). The structured
+#: interior point falls back on Clarabel and its chain.
+DEFAULT_CHAIN: dict[str, tuple[Attempt, ...]] = {
+    "clarabel": CLARABEL_CHAIN,
+    "ipm": (Attempt("clarabel", solver="clarabel"),
+            *(dataclasses.replace(a, solver="clarabel") for a in CLARABEL_CHAIN)),
+}
 
 
 def run_attempt(problem: Problem, solver: str, options: dict[str, Any], attempt: Attempt) -> Solution:
     """One attempt; objective and residual norms always those of the original ``problem``."""
+    if attempt.solver is not None and attempt.solver != solver:
+        options = {k: v for k, v in options.items() if k in COMMON_OPTIONS}
+        solver = attempt.solver
     solve = get_solver(solver)
     target = problem.block_scaled() if attempt.block_scaled else problem
     sol = solve(target, **{**options, **attempt.options})
@@ -120,7 +131,7 @@ def _refuted(problem: Problem, sol: Solution, earlier: list[tuple[str, Solution]
 
 def solve_with_fallback(
     problem: Problem,
-    solver: str = "clarabel",
+    solver: str = DEFAULT_SOLVER,
     options: dict[str, Any] | None = None,
     chain: tuple[Attempt, ...] | None = None,
 ) -> Solution:
@@ -128,6 +139,8 @@ def solve_with_fallback(
     back-end's DEFAULT_CHAIN entry) until one is optimal. ``solve_seconds`` of the result
     covers every attempt (its ``build_seconds`` the last one's)."""
     options = dict(options or {})
+    if solver == "auto":
+        solver = choose(problem, options)
     chain = DEFAULT_CHAIN.get(solver, ()) if chain is None else chain
     tried: list[str] = []
     earlier: list[tuple[str, Solution]] = []

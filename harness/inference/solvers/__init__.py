@@ -20,10 +20,14 @@ from ..solution import Solution
 
 #: built-in back-ends: solver name -> (module, pip package)
 REGISTRY: dict[str, tuple[str, str]] = {
+    "auto": ("harness.inference.solvers.auto", "clarabel"),
+    "ipm": ("harness.inference.solvers.ipm_", "mkl"),
     "clarabel": ("harness.inference.solvers.clarabel_", "clarabel"),
     "osqp": ("harness.inference.solvers.osqp_", "osqp"),
     "cvxpy": ("harness.inference.solvers.cvxpy_", "cvxpy"),
 }
+#: the back-end used when none is named
+DEFAULT_SOLVER = "auto"
 
 
 class SolverNotAvailable(UserError, ImportError):
@@ -44,9 +48,20 @@ class _Backend:
         return importlib.import_module(self.module).solve
 
 
+def _installed(package: str) -> bool:
+    """A package importable, or a distribution without a module (the mkl wheel's libraries)."""
+    if importlib.util.find_spec(package) is not None:
+        return True
+    try:
+        importlib.metadata.version(package)
+    except importlib.metadata.PackageNotFoundError:
+        return False
+    return True
+
+
 def _register_builtins() -> None:
     for name, (module, package) in REGISTRY.items():
-        if importlib.util.find_spec(package) is None:
+        if not _installed(package):
             SOLVERS.mark_broken(name, "built-in", f"needs the {package!r} package: pip install {package}")
             continue
         SOLVERS.register(name, _Backend(module), version=importlib.metadata.version(package), package=package,
@@ -66,7 +81,7 @@ def available_solvers() -> list[str]:
     return SOLVERS.names()
 
 
-def solve(problem: Problem, solver: str = "clarabel", **options) -> Solution:
+def solve(problem: Problem, solver: str = DEFAULT_SOLVER, **options) -> Solution:
     """Solve ``problem`` with back-end ``solver`` (options are the back-end's keywords)."""
     return get_solver(solver)(problem, **options)
 

@@ -1,0 +1,484 @@
+"""Structured interior point for the literal Eq. 12 (methods 2 and 3, 2-norms, exact cones).
+
+    minimise  lam t1 + t2
+    s.t.      (t1, A_eq x) and (t2, A_st x - b) in second-order cones of size m + 1,
+              (mu x_n, x_t1, x_t2) in a 3-dimensional cone per frictional contact,
+              x_n >= 0 per frictionless contact.
+
+A primal-dual path-following method with Nesterov-Todd scaling and Mehrotra's
+predictor-corrector (the algorithm of CVXOPT's coneqp, L. Vandenberghe 2010), whose
+Newton step is solved on the normal equations in the unknowns alone,
+
+    G' W^-2 G = A_eq' A_eq / eta1^2 + A_st' A_st / eta2^2 + H + (rank 4),
+
+where H is block diagonal (3 x 3 per contact) and the rank-4 term comes from the two large
+cones (W^-2 = (I + rank 2) / eta^2 for a second-order cone). The sparse part keeps one
+pattern, so its ordering and symbolic factorisation are done once; each iteration does one
+numeric Cholesky factorisation (MKL Pardiso) and the rank-4 term by Sherman-Morrison-
+Woodbury, with iterative refinement on the exact normal equations. A general conic solver
+(Clarabel) factors instead the KKT system, which keeps the 12 rows per particle of the two
+large cones beside the ~7 unknowns per particle.
+
+Other problem forms (method 1, 1-norms, the squared objective, pyramids) are refused with
+ValueError: use Clarabel for them (the "auto" back-end does).
+"""
+
+from __future__ import annotations
+
+import importlib.metadata
+import logging
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+
+from ..problem import Problem
+from ..solution import Solution
+from .pardiso import PardisoCholesky, PardisoError
+
+log = logging.getLogger(__name__)
+
+_STATUS = {"optimal": "optimal", "max_iter": "max_iter", "time_limit": "time_limit",
+           "numerical_error": "numerical_error"}
+
+
+def supports(problem: Problem) -> str:
+    """Why this back-end cannot solve ``problem`` ("" when it can)."""
+    if problem.method == 1:
+        return "method 1 (equilibrium as a hard constraint)"
+    if problem.objective != "norm" or problem.norm != 2:
+        return f"the {problem.objective} objective with j = {problem.norm}"
+    if problem.cone != "soc":
+        return f"the {problem.cone} friction constraint"
+    return ""
+
+
+# --- second-order cone algebra on (p, d) arrays, one cone per row ------------------------------
+
+def _norm1(X: np.ndarray) -> np.ndarray:
+    return np.sqrt(np.einsum("ij,ij->i", X[:, 1:], X[:, 1:]))
+
+
+def _soc_det(X: np.ndarray) -> np.ndarray:
+    n1 = _norm1(X)
+    return (X[:, 0] - n1) * (X[:, 0] + n1)
+
+
+def _soc_prod(U: np.ndarray, V: np.ndarray) -> np.ndarray:
+    out = U[:, :1] * V + V[:, :1] * U
+    out[:, 0] = np.einsum("ij,ij->i", U, V)
+    return out
+
+
+def _soc_div(L: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """X with L o X = B."""
+    x0 = (L[:, 0] * B[:, 0] - np.einsum("ij,ij->i", L[:, 1:], B[:, 1:])) / _soc_det(L)
+    out = np.empty_like(B)
+    out[:, 0] = x0
+    out[:, 1:] = (B[:, 1:] - x0[:, None] * L[:, 1:]) / L[:, :1]
+    return out
+
+
+def _soc_step(X: np.ndarray, D: np.ndarray) -> float:
+    """Largest alpha with X + alpha D in the cones (X interior); inf if unbounded."""
+    a = D[:, 0] ** 2 - np.einsum("ij,ij->i", D[:, 1:], D[:, 1:])
+    b = X[:, 0] * D[:, 0] - np.einsum("ij,ij->i", X[:, 1:], D[:, 1:])
+    c = _soc_det(X)
+    hits = (a < 0) | (D[:, 0] < 0)
+    if not hits.any():
+        return np.inf
+    a, b, c = a[hits], b[hits], c[hits]
+    alpha = c / (-b + np.sqrt(np.maximum(b * b - a * c, 0.0)))
+    alpha = alpha[np.isfinite(alpha) & (alpha > 0)]
+    return float(alpha.min()) if len(alpha) else 0.0
+
+
+def _soc_min_eig(X: np.ndarray) -> np.ndarray:
+    return X[:, 0] - _norm1(X)
+
+
+@dataclass
+class _SocScaling:
+    """Nesterov-Todd scaling W = eta (2 v v' - J) of a set of cones (v' J v = 1)."""
+
+    eta: np.ndarray  # (p,)
+    v: np.ndarray    # (p, d)
+
+    @classmethod
+    def of(cls, S: np.ndarray, Y: np.ndarray) -> "_SocScaling":
+        ds, dy = _soc_det(S), _soc_det(Y)
+        sb, yb = S / np.sqrt(ds)[:, None], Y / np.sqrt(dy)[:, None]
+        gamma = np.sqrt(0.5 * (1.0 + np.einsum("ij,ij->i", sb, yb)))
+        w = sb.copy()
+        w[:, 1:] -= yb[:, 1:]
+        w[:, 0] += yb[:, 0]
+        w /= (2.0 * gamma)[:, None]               # w' J w = 1, (2ww' - J) yb = sb
+        v = w.copy()
+        v[:, 0] += 1.0
+        v /= np.sqrt(2.0 * (w[:, 0] + 1.0))[:, None]  # v = w^(1/2) in the Jordan algebra
+        return cls((ds / dy) ** 0.25, v)
+
+    def apply2(self, X: np.ndarray, inverse: bool = False) -> np.ndarray:
+        """W^2 X = eta^2 (X + 4|v|^2 v (v.X) - 2 v (u.X) - 2 u (v.X)), u = J v; W^-2 X
+        the same with u and v exchanged and 1 / eta^2."""
+        v = self.v
+        u = v.copy()
+        u[:, 1:] *= -1.0
+        if inverse:
+            u, v = v, u
+        vx, ux = np.einsum("ij,ij->i", v, X), np.einsum("ij,ij->i", u, X)
+        vv = np.einsum("ij,ij->i", v, v)
+        out = X + ((4.0 * vv * vx - 2.0 * ux)[:, None] * v - (2.0 * vx)[:, None] * u)
+        return out * ((1.0 / self.eta**2) if inverse else self.eta**2)[:, None]
+
+    def apply(self, X: np.ndarray, inverse: bool = False) -> np.ndarray:
+        """W X, or W^-1 X = (2 u u' - J) X / eta with u = J v."""
+        v = self.v.copy()
+        if inverse:
+            v[:, 1:] *= -1.0
+        out = 2.0 * np.einsum("ij,ij->i", v, X)[:, None] * v
+        out[:, 0] -= X[:, 0]
+        out[:, 1:] += X[:, 1:]
+        return out * (1.0 / self.eta if inverse else self.eta)[:, None]
+
+
+class _Layout:
+    """Where each cone lives in s-space: two large cones, n0 half-lines, nf 3-cones."""
+
+    def __init__(self, m1: int, m2: int, n0: int, nf: int):
+        self.k1 = slice(0, 1 + m1)
+        self.k2 = slice(1 + m1, 2 + m1 + m2)
+        self.nn = slice(self.k2.stop, self.k2.stop + n0)
+        self.soc = slice(self.nn.stop, self.nn.stop + 3 * nf)
+        self.size = self.soc.stop
+        self.degree = 2 + n0 + nf
+        self.e = np.zeros(self.size)
+        self.e[[self.k1.start, self.k2.start]] = 1.0
+        self.e[self.nn] = 1.0
+        self.e[self.soc.start::3] = 1.0
+
+    def socs(self, v: np.ndarray):
+        """Views (1, d1), (1, d2), (nf, 3) of the second-order-cone parts of v."""
+        return v[self.k1][None, :], v[self.k2][None, :], v[self.soc].reshape(-1, 3)
+
+    def prod(self, u: np.ndarray, v: np.ndarray) -> np.ndarray:
+        out = np.empty_like(u)
+        for a, b, o in zip(self.socs(u), self.socs(v), self.socs(out)):
+            o[:] = _soc_prod(a, b)
+        out[self.nn] = u[self.nn] * v[self.nn]
+        return out
+
+    def div(self, lam: np.ndarray, b: np.ndarray) -> np.ndarray:
+        out = np.empty_like(b)
+        for a, c, o in zip(self.socs(lam), self.socs(b), self.socs(out)):
+            o[:] = _soc_div(a, c)
+        out[self.nn] = b[self.nn] / lam[self.nn]
+        return out
+
+    def step(self, x: np.ndarray, d: np.ndarray) -> float:
+        alpha = min(_soc_step(a, b) for a, b in zip(self.socs(x), self.socs(d)))
+        neg = d[self.nn] < 0
+        if neg.any():
+            alpha = min(alpha, float(np.min(-x[self.nn][neg] / d[self.nn][neg])))
+        return alpha
+
+    def lift(self, x: np.ndarray, floor: float = 1.0) -> None:
+        """Shift each cone's part of x along its axis until its smallest eigenvalue is at
+        least ``floor`` (in place)."""
+        for a in self.socs(x):
+            a[:, 0] += np.maximum(0.0, floor - _soc_min_eig(a))
+        x[self.nn] = np.maximum(x[self.nn], floor)
+
+
+@dataclass
+class _Scaling:
+    big: tuple[_SocScaling, _SocScaling]
+    small: _SocScaling
+    w_nn: np.ndarray  # W = diag(w) on the half-lines
+
+    @classmethod
+    def of(cls, lay: _Layout, s: np.ndarray, y: np.ndarray) -> "_Scaling":
+        (s1, s2, s3), (y1, y2, y3) = lay.socs(s), lay.socs(y)
+        return cls((_SocScaling.of(s1, y1), _SocScaling.of(s2, y2)), _SocScaling.of(s3, y3),
+                   np.sqrt(s[lay.nn] / y[lay.nn]))
+
+    def apply(self, lay: _Layout, x: np.ndarray, inverse: bool = False) -> np.ndarray:
+        out = np.empty_like(x)
+        parts = (*self.big, self.small)
+        for sc, a, o in zip(parts, lay.socs(x), lay.socs(out)):
+            o[:] = sc.apply(a, inverse)
+        out[lay.nn] = x[lay.nn] / self.w_nn if inverse else x[lay.nn] * self.w_nn
+        return out
+
+    def apply2(self, lay: _Layout, x: np.ndarray, inverse: bool = False) -> np.ndarray:
+        """W^2 x, or W^-2 x."""
+        out = np.empty_like(x)
+        parts = (*self.big, self.small)
+        for sc, a, o in zip(parts, lay.socs(x), lay.socs(out)):
+            o[:] = sc.apply2(a, inverse)
+        out[lay.nn] = x[lay.nn] / self.w_nn**2 if inverse else x[lay.nn] * self.w_nn**2
+        return out
+
+
+class _Operators:
+    """G, G' and the pattern of the normal equations of one Problem (z = (x, t1, t2))."""
+
+    def __init__(self, problem: Problem):
+        self.n = n = problem.n_unknowns
+        self.lam = float(problem.lam)
+        self.A1, self.A2 = problem.A_eq.tocsr(), problem.A_st.tocsr()
+        self.A1T, self.A2T = self.A1.T.tocsr(), self.A2.T.tocsr()
+        fr = problem.frictional
+        first = problem.first_unknown
+        self.nn_cols = first[~fr]
+        self.soc_cols = (first[fr][:, None] + np.arange(3)).ravel()
+        self.mu = np.asarray(problem.mu[fr], float)
+        self.dmu = np.stack([self.mu, np.ones_like(self.mu), np.ones_like(self.mu)], 1).ravel()
+        self.lay = _Layout(self.A1.shape[0], self.A2.shape[0], len(self.nn_cols), len(self.mu))
+        self.c = np.zeros(n + 2)
+        self.c[n], self.c[n + 1] = self.lam, 1.0
+        self.h = np.zeros(self.lay.size)
+        self.h[self.lay.k2.start + 1:self.lay.k2.stop] = -problem.b
+        self._pattern()
+
+    def G(self, z: np.ndarray) -> np.ndarray:
+        x, lay = z[: self.n], self.lay
+        out = np.empty(lay.size)
+        out[lay.k1.start], out[lay.k1.start + 1:lay.k1.stop] = -z[self.n], -(self.A1 @ x)
+        out[lay.k2.start], out[lay.k2.start + 1:lay.k2.stop] = -z[self.n + 1], -(self.A2 @ x)
+        out[lay.nn] = -x[self.nn_cols]
+        out[lay.soc] = -self.dmu * x[self.soc_cols]
+        return out
+
+    def GT(self, y: np.ndarray) -> np.ndarray:
+        lay = self.lay
+        out = np.zeros(self.n + 2)
+        out[: self.n] = -(self.A1T @ y[lay.k1.start + 1:lay.k1.stop]) - (self.A2T @ y[lay.k2.start + 1:lay.k2.stop])
+        out[self.nn_cols] -= y[lay.nn]  # one column per frictionless contact
+        out[self.soc_cols] -= self.dmu * y[lay.soc]
+        out[self.n], out[self.n + 1] = -y[lay.k1.start], -y[lay.k2.start]
+        return out
+
+    def _pattern(self) -> None:
+        """Upper-triangle CSR pattern of A1'A1 + A2'A2 + the 3x3 blocks, and where each
+        part's values go in it."""
+        n = self.n
+        P1 = sp.triu(self.A1T @ self.A1, format="coo")
+        P2 = sp.triu(self.A2T @ self.A2, format="coo")
+        blk = self.soc_cols.reshape(-1, 3)
+        iu, ju = np.triu_indices(3)
+        b_rows = np.concatenate([blk[:, iu].ravel(), self.nn_cols])
+        b_cols = np.concatenate([blk[:, ju].ravel(), self.nn_cols])
+        diag = np.arange(n)
+        keys = [P1.row.astype(np.int64) * n + P1.col, P2.row.astype(np.int64) * n + P2.col,
+                b_rows.astype(np.int64) * n + b_cols, diag.astype(np.int64) * (n + 1)]
+        allkeys = np.unique(np.concatenate(keys))
+        rows, cols = allkeys // n, allkeys % n
+        self.pattern = sp.csr_matrix((np.ones(len(allkeys)), (rows, cols)), shape=(n, n))
+        self.pattern.sort_indices()
+        # CSR order of a row-major sorted unique key list is the key order itself
+        self.p1 = np.zeros(len(allkeys))
+        np.add.at(self.p1, np.searchsorted(allkeys, keys[0]), P1.data)
+        self.p2 = np.zeros(len(allkeys))
+        np.add.at(self.p2, np.searchsorted(allkeys, keys[1]), P2.data)
+        self.blk_pos = np.searchsorted(allkeys, keys[2])
+        self.diag_pos = np.searchsorted(allkeys, keys[3])
+        self.iu, self.ju = iu, ju
+
+
+class _Newton:
+    """The normal equations G' W^-2 G of one iteration, factored, and solves with them."""
+
+    def __init__(self, ops: _Operators, factor: PardisoCholesky, W: _Scaling, reg: float):
+        self.ops, self.W, lay = ops, W, ops.lay
+        n = ops.n
+        (b1, b2), small = W.big, W.small
+        e1, e2 = 1.0 / b1.eta[0] ** 2, 1.0 / b2.eta[0] ** 2
+        # 3x3 blocks: Dmu W^-2 Dmu with W^-2 = (I + 4|u|^2 u u' - 2 u v' - 2 v u') / eta^2
+        v = small.v
+        u = v.copy()
+        u[:, 1:] *= -1.0
+        uu = np.einsum("ij,ij->i", u, u)
+        Winv2 = (np.eye(3)[None] + 4.0 * uu[:, None, None] * u[:, :, None] * u[:, None, :]
+                 - 2.0 * (u[:, :, None] * v[:, None, :] + v[:, :, None] * u[:, None, :]))
+        Winv2 /= (small.eta ** 2)[:, None, None]
+        dmu = ops.dmu.reshape(-1, 3)
+        H = Winv2 * dmu[:, :, None] * dmu[:, None, :]
+        values = e1 * ops.p1 + e2 * ops.p2
+        hv = np.concatenate([H[:, ops.iu, ops.ju].ravel(), 1.0 / W.w_nn ** 2])
+        values[ops.blk_pos] += hv  # the contacts' blocks do not overlap
+        self.reg = reg * max(1.0, float(values[ops.diag_pos].max(initial=1.0)))
+        values[ops.diag_pos] += self.reg
+        factor.factor(values)
+        self.factor = factor
+        self.dt = np.array([e1, e2])
+        # rank-4 term U C U' from the two large cones
+        cols, cinv = [], np.zeros((4, 4))
+        for k, (sc, sl) in enumerate(((b1, lay.k1), (b2, lay.k2))):
+            vk = sc.v[0]
+            uk = vk.copy()
+            uk[1:] *= -1.0
+            yu, yv = np.zeros(lay.size), np.zeros(lay.size)
+            yu[sl], yv[sl] = uk, vk
+            cols += [ops.GT(yu), ops.GT(yv)]
+            q = float(uk @ uk)
+            cinv[2 * k:2 * k + 2, 2 * k:2 * k + 2] = sc.eta[0] ** 2 * np.array([[0.0, -0.5], [-0.5, -q]])
+        self.U = np.stack(cols, 1)
+        self.Q = self._sparse_solve(self.U)
+        self.cap = np.linalg.inv(cinv + self.U.T @ self.Q)
+
+    def _sparse_solve(self, r: np.ndarray) -> np.ndarray:
+        out = np.empty_like(r)
+        out[: self.ops.n] = self.factor.solve(r[: self.ops.n])
+        out[self.ops.n:] = r[self.ops.n:] / (self.dt if r.ndim == 1 else self.dt[:, None])
+        return out
+
+    def matvec(self, dz: np.ndarray) -> np.ndarray:
+        """G' W^-2 G dz, exactly (no regularisation)."""
+        ops, lay = self.ops, self.ops.lay
+        return ops.GT(self.W.apply2(lay, ops.G(dz), True))
+
+    def solve_normal(self, r: np.ndarray, refine: int = 3) -> np.ndarray:
+        def approx(rhs):
+            y = self._sparse_solve(rhs)
+            return y - self.Q @ (self.cap @ (self.U.T @ y))
+        dz = approx(r)
+        scale = max(float(np.abs(r).max()), 1e-300)
+        for _ in range(refine):
+            res = r - self.matvec(dz)
+            if float(np.abs(res).max()) <= 1e-14 * scale:
+                break
+            dz += approx(res)
+        return dz
+
+    def solve(self, lam: np.ndarray, bx: np.ndarray, bz: np.ndarray, bs: np.ndarray,
+              refine: int = 5):
+        """(dz, ds, dy) with G' dy = bx, G dz + ds = bz, lam o (W dy + W^-1 ds) = bs,
+        refined on the first two equations (the third holds by construction): the normal
+        equations alone lose the accuracy of dy = W^-2 (G dz - ...) where W^-2 is large,
+        near the optimum."""
+        ops = self.ops
+        dz, ds, dy = self._solve_once(lam, bx, bz, bs)
+        scale = 1e-13 * max(float(np.abs(bx).max()), float(np.abs(bz).max()), 1e-300)
+        for _ in range(refine):
+            r1 = bx - ops.GT(dy)
+            r2 = bz - ops.G(dz) - ds
+            if max(float(np.abs(r1).max()), float(np.abs(r2).max())) <= scale:
+                break
+            cz, cs, cy = self._solve_once(lam, r1, r2, np.zeros_like(bs))
+            dz, ds, dy = dz + cz, ds + cs, dy + cy
+        return dz, ds, dy
+
+    def _solve_once(self, lam, bx, bz, bs):
+        ops, lay, W = self.ops, self.ops.lay, self.W
+        t = lay.div(lam, bs)                       # W dy + W^-1 ds = t
+        Wt = W.apply(lay, t)
+        bz2 = bz - Wt                              # G dz - W^2 dy = bz2
+        rhs = bx + ops.GT(W.apply2(lay, bz2, True))
+        dz = self.solve_normal(rhs, refine=0)
+        dy = W.apply2(lay, ops.G(dz) - bz2, True)
+        ds = Wt - W.apply2(lay, dy)
+        return dz, ds, dy
+
+
+def _initial_point(ops: _Operators, factor: PardisoCholesky):
+    """CVXOPT's: min |s| s.t. G z + s = h; min |y| s.t. G' y + c = 0; then each cone's
+    part shifted inside (one shift for all cones, CVXOPT's, gave a duality gap 1000 times
+    the optimum and 6 more iterations on the 591-sphere packing)."""
+    lay = ops.lay
+    W = _Scaling((_SocScaling(np.ones(1), lay.e[lay.k1][None]), _SocScaling(np.ones(1), lay.e[lay.k2][None])),
+                 _SocScaling(np.ones(len(ops.mu)), lay.e[lay.soc].reshape(-1, 3)), np.ones(len(ops.nn_cols)))
+    newton = _Newton(ops, factor, W, 0.0)
+    z = newton.solve_normal(ops.GT(ops.h))   # G'G z = G' h
+    s = ops.h - ops.G(z)
+    y = ops.G(newton.solve_normal(-ops.c))          # y = G (G'G)^-1 (-c)
+    lay.lift(s)
+    lay.lift(y)
+    return z, s, y
+
+
+def solve(
+    problem: Problem,
+    *,
+    tol: float = 1e-8,
+    max_iter: int = 100,
+    time_limit: float | None = None,
+    step_fraction: float = 0.95,
+    regularization: float = 1e-16,
+    verbose: bool = False,
+    sigma_rule: str = "gap",
+) -> Solution:
+    """Solve the literal Eq. 12 (see the module docstring). ``tol``: relative duality gap
+    and feasibility (Clarabel's criteria); ValueError for a problem form this back-end
+    does not solve."""
+    why = supports(problem)
+    if why:
+        raise ValueError(f"the ipm back-end does not solve {why}; use clarabel")
+    t0 = time.perf_counter()
+    ops = _Operators(problem)
+    factor = PardisoCholesky(ops.pattern)
+    t1 = time.perf_counter()
+    lay, c, h = ops.lay, ops.c, ops.h
+    status, it = "max_iter", 0
+    z, s, y = _initial_point(ops, factor)
+    pres = dres = np.inf
+    alpha = sigma = 0.0
+    try:
+        for it in range(max_iter + 1):
+            Gz, GTy = ops.G(z), ops.GT(y)
+            rz, rx = Gz + s - h, GTy + c
+            pcost, dcost = float(c @ z), float(-h @ y)
+            gap = float(s @ y)
+            pres = float(np.abs(rz).max()) / max(1.0, float(np.abs(h).max() + np.abs(z).max() + np.abs(s).max()))
+            dres = float(np.abs(rx).max()) / max(1.0, float(np.abs(c).max() + np.abs(GTy).max()))
+            gap_abs = abs(pcost - dcost)
+            gap_rel = gap_abs / max(1.0, min(abs(pcost), abs(dcost)))
+            if verbose:
+                print(f"{it:3d} alpha {alpha:.3f} sigma {sigma:.2e} pcost {pcost:.9e} dcost {dcost:.9e} gap {gap:.2e} pres {pres:.2e} dres {dres:.2e}")
+            if pres <= tol and dres <= tol and (gap_abs <= tol or gap_rel <= tol):
+                status = "optimal"
+                break
+            if it == max_iter:
+                break
+            if time_limit is not None and time.perf_counter() - t1 > time_limit:
+                status = "time_limit"
+                break
+            W = _Scaling.of(lay, s, y)
+            lam = W.apply(lay, y)
+            mu = gap / lay.degree
+            newton = _Newton(ops, factor, W, regularization)
+            # predictor (affine scaling)
+            dz_a, ds_a, dy_a = newton.solve(lam, -rx, -rz, -lay.prod(lam, lam))
+            alpha_a = min(1.0, lay.step(s, ds_a), lay.step(y, dy_a))
+            if sigma_rule == "gap":
+                sigma = max(0.0, min(1.0, float((s + alpha_a * ds_a) @ (y + alpha_a * dy_a)) / gap)) ** 3
+            else:
+                sigma = (1.0 - alpha_a) ** 3
+            # corrector: centring and the second-order term
+            cross = lay.prod(W.apply(lay, ds_a, True), W.apply(lay, dy_a))
+            bs = -lay.prod(lam, lam) - cross + sigma * mu * lay.e
+            dz, ds, dy = newton.solve(lam, -(1 - sigma) * rx, -(1 - sigma) * rz, bs)
+            alpha = min(1.0, step_fraction * min(lay.step(s, ds), lay.step(y, dy)))
+            if not alpha > 1e-10:
+                status = "numerical_error"
+                break
+            z, s, y = z + alpha * dz, s + alpha * ds, y + alpha * dy
+    except (PardisoError, np.linalg.LinAlgError, FloatingPointError) as err:
+        log.debug("ipm: %s", err)
+        status = "numerical_error"
+    t2 = time.perf_counter()
+    x = z[: ops.n] if np.all(np.isfinite(z)) else None
+    log.debug("ipm: %s in %d iterations, %.3f s", status, it, t2 - t1)
+    return Solution.from_unknowns(
+        problem, x, native_status=status, status_map=_STATUS, iterations=it,
+        primal_residual=pres, dual_residual=dres, build_seconds=t1 - t0, solve_seconds=t2 - t1,
+        solver="ipm", solver_version=f"harness ipm, MKL Pardiso {_mkl_version()}",
+        formulation=f"normal equations, {factor.factor_nnz} in the factor")
+
+
+def _mkl_version() -> str:
+    try:
+        return importlib.metadata.version("mkl")
+    except importlib.metadata.PackageNotFoundError:
+        return "(system)"

@@ -1,0 +1,126 @@
+"""Sparse Cholesky by Intel MKL Pardiso (through the ``mkl`` wheel that pypardiso finds).
+
+    factor = PardisoCholesky(pattern)      # ordering and symbolic factorisation, once
+    factor.factor(values)                  # numeric factorisation, each time the values change
+    x = factor.solve(rhs)                  # rhs (n,) or (n, k)
+
+``pattern`` is the upper triangle of a symmetric positive definite matrix in CSR form with
+sorted indices; ``values`` are its data in that order. Measured on the normal equations of
+Eq. 12 (results/inference_scaling/): the numeric factorisation of a 22,372-unknown problem
+took 0.11 s against CHOLMOD's 0.67 s (Debian's SuiteSparse 5.12) and QDLDL's 11 s.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import ctypes.util
+import functools
+import os
+import sys
+from pathlib import Path
+
+import numpy as np
+import scipy.sparse as sp
+
+#: Pardiso's matrix type: real symmetric positive definite
+_SPD = 2
+
+
+class PardisoError(RuntimeError):
+    """Pardiso returned an error code (-4: zero pivot, the matrix is not positive definite)."""
+
+
+@functools.lru_cache(maxsize=1)
+def _mkl_pardiso():
+    """MKL's pardiso entry point: $PYPARDISO_MKL_RT, the mkl wheel's lib/ of this
+    environment, or the system's libmkl_rt (ImportError naming the wheel if none)."""
+    candidates = [os.environ.get("PYPARDISO_MKL_RT", "")]
+    candidates += sorted(str(p) for p in (Path(sys.prefix) / "lib").glob("libmkl_rt.so*"))
+    candidates.append(ctypes.util.find_library("mkl_rt") or "")
+    for path in filter(None, candidates):
+        try:
+            lib = ctypes.CDLL(path)
+        except OSError:
+            continue
+        lib.pardiso.restype = None
+        lib.MKL_Set_Num_Threads_Local.restype = ctypes.c_int
+        lib.MKL_Set_Num_Threads_Local.argtypes = [ctypes.c_int]
+        return lib
+    raise ImportError("MKL Pardiso not found: pip install mkl (or set PYPARDISO_MKL_RT to libmkl_rt)")
+
+
+def mkl_available() -> bool:
+    """Whether MKL's Pardiso can be loaded here."""
+    try:
+        _mkl_pardiso()
+    except ImportError:
+        return False
+    return True
+
+
+class PardisoCholesky:
+    """Symbolic factorisation of one sparsity pattern, numeric factorisations of its values,
+    on ``threads`` MKL threads (0: MKL's default, all cores)."""
+
+    def __init__(self, pattern: sp.csr_matrix, threads: int = 1):
+        pattern = sp.csr_matrix(pattern)
+        if not pattern.has_sorted_indices:
+            raise ValueError("the pattern needs sorted indices")
+        self.n = pattern.shape[0]
+        self.nnz = pattern.nnz
+        self._ia = pattern.indptr.astype(np.int32)
+        self._ja = pattern.indices.astype(np.int32)
+        self._lib = _mkl_pardiso()
+        self.threads = int(threads)
+        self._pt = np.zeros(64, dtype=np.int64)
+        self._iparm = np.zeros(64, dtype=np.int32)
+        self._iparm[0] = 1    # our own settings below, the rest Pardiso's defaults
+        self._iparm[1] = 2    # METIS nested dissection ordering
+        self._iparm[7] = 0    # no iterative refinement inside Pardiso (the caller refines)
+        self._iparm[9] = 13   # pivot perturbation 1e-13 (unused for SPD)
+        self._iparm[17] = -1  # report nnz(L)
+        self._iparm[34] = 1   # zero-based indices
+        self._data = np.zeros(self.nnz)
+        self._perm = np.zeros(0, dtype=np.int32)
+        self._call(11, np.zeros(self.n))  # analysis
+
+    @property
+    def factor_nnz(self) -> int:
+        """Non-zeros of the Cholesky factor (after the analysis)."""
+        return int(self._iparm[17])
+
+    def _call(self, phase: int, b: np.ndarray) -> np.ndarray:
+        b = np.asfortranarray(b, dtype=float)
+        x = np.zeros_like(b)
+        err = ctypes.c_int32(0)
+        i32 = ctypes.POINTER(ctypes.c_int32)
+        f64 = ctypes.POINTER(ctypes.c_double)
+        one = ctypes.c_int32(1)
+        before = self._lib.MKL_Set_Num_Threads_Local(self.threads)
+        self._lib.pardiso(self._pt.ctypes.data_as(ctypes.POINTER(ctypes.c_int64)), ctypes.byref(one),
+                      ctypes.byref(one), ctypes.byref(ctypes.c_int32(_SPD)),
+                      ctypes.byref(ctypes.c_int32(phase)), ctypes.byref(ctypes.c_int32(self.n)),
+                      self._data.ctypes.data_as(f64), self._ia.ctypes.data_as(i32),
+                      self._ja.ctypes.data_as(i32), self._perm.ctypes.data_as(i32),
+                      ctypes.byref(ctypes.c_int32(1 if b.ndim == 1 else b.shape[1])),
+                      self._iparm.ctypes.data_as(i32), ctypes.byref(ctypes.c_int32(0)),
+                      b.ctypes.data_as(f64), x.ctypes.data_as(f64), ctypes.byref(err))
+        self._lib.MKL_Set_Num_Threads_Local(before)
+        if err.value != 0:
+            raise PardisoError(f"Pardiso phase {phase} returned error {err.value}")
+        return x
+
+    def factor(self, values: np.ndarray) -> None:
+        """Numeric factorisation of the pattern with these values (PardisoError if not SPD)."""
+        self._data[:] = values
+        self._call(22, np.zeros(self.n))
+
+    def solve(self, rhs: np.ndarray) -> np.ndarray:
+        """The solution of (the last factored matrix) x = rhs."""
+        return np.ascontiguousarray(self._call(33, rhs))
+
+    def __del__(self):
+        try:
+            self._call(-1, np.zeros(self.n))  # release Pardiso's memory
+        except Exception:
+            pass

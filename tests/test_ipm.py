@@ -1,0 +1,123 @@
+"""The structured interior point (harness.inference.solvers.ipm_): its cone algebra, and
+agreement with Clarabel on the literal Eq. 12 (same optimum, same metrics)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from harness.dataset import Dataset
+from harness.inference import InferenceSettings, build_problem, infer, solve
+from harness.inference.attempts import solve_with_fallback
+from harness.inference.solvers import auto, ipm_
+from harness.perturbations import add_stress_noise
+
+pytestmark = pytest.mark.skipif(not auto.mkl_available(), reason="MKL (pip install mkl) is not installed")
+
+PACKING = Path(__file__).parents[1] / "datasets" / "uniaxial_E1GPa_P0.1MPa"
+
+
+#: entries of a direction: zero, or of a size a solver meets (not 1e-300)
+ENTRY = st.floats(-10, 10).filter(lambda v: v == 0 or abs(v) > 1e-6)
+
+
+def _interior(draw, d: int) -> np.ndarray:
+    body = np.array(draw(st.lists(st.floats(-10, 10), min_size=d - 1, max_size=d - 1)))
+    return np.concatenate([[np.linalg.norm(body) + draw(st.floats(1e-3, 10))], body])
+
+
+@st.composite
+def cone_pairs(draw):
+    d = draw(st.integers(2, 6))
+    return _interior(draw, d), _interior(draw, d)
+
+
+@settings(max_examples=200, deadline=None)
+@given(cone_pairs())
+def test_nesterov_todd_scaling_maps_both_points_to_the_same_lambda(pair):
+    s, y = (v[None, :] for v in pair)
+    W = ipm_._SocScaling.of(s, y)
+    lam_from_y, lam_from_s = W.apply(y), W.apply(s, inverse=True)
+    scale = max(1.0, float(np.abs(lam_from_y).max()))
+    assert np.allclose(lam_from_y, lam_from_s, atol=1e-8 * scale, rtol=1e-8)
+    assert np.allclose(W.apply(W.apply(y, True)), y, rtol=1e-9, atol=1e-9 * np.abs(y).max())
+    # the squared scaling in one pass equals two applications
+    assert np.allclose(W.apply2(y), W.apply(W.apply(y)), rtol=1e-8, atol=1e-8 * np.abs(W.apply2(y)).max())
+    assert np.allclose(W.apply2(y, True), W.apply(W.apply(y, True), True), rtol=1e-8,
+                       atol=1e-8 * np.abs(W.apply2(y, True)).max())
+
+
+@settings(max_examples=200, deadline=None)
+@given(cone_pairs(), st.lists(ENTRY, min_size=6, max_size=6))
+def test_step_length_stops_on_the_boundary(pair, direction):
+    x = pair[0][None, :]
+    d = np.array(direction[: x.shape[1]])[None, :]
+    alpha = ipm_._soc_step(x, d)
+    if np.isinf(alpha):
+        assert ipm_._soc_min_eig(x + 10.0 * d)[0] >= -1e-9 * np.abs(x + 10 * d).max()
+    else:
+        edge = x + alpha * d
+        assert abs(ipm_._soc_min_eig(edge)[0]) <= 1e-7 * max(1.0, np.abs(edge).max())
+        assert ipm_._soc_min_eig(x + 0.99 * alpha * d)[0] > -1e-12
+
+
+@settings(max_examples=100, deadline=None)
+@given(cone_pairs(), st.lists(ENTRY, min_size=6, max_size=6))
+def test_jordan_division_inverts_the_product(pair, b):
+    lam = pair[0][None, :]
+    rhs = np.array(b[: lam.shape[1]])[None, :]
+    x = ipm_._soc_div(lam, rhs)
+    assert np.allclose(ipm_._soc_prod(lam, x), rhs, atol=1e-7 * max(1.0, np.abs(x).max() * np.abs(lam).max()))
+
+
+@pytest.fixture(scope="module")
+def packing():
+    exact = Dataset.load(PACKING)
+    return exact, add_stress_noise(exact, 1.0, np.random.default_rng(0))
+
+
+@pytest.mark.parametrize("method, lam", [(3, 1.0), (3, 100.0), (3, 0.01), (2, 1.0)])
+def test_ipm_reaches_clarabels_optimum(packing, method, lam):
+    pb = build_problem(packing[1], method=method, lam=lam)
+    ref = solve(pb, "clarabel", tol=1e-10)
+    sol = solve(pb, "ipm")
+    assert sol.status == "optimal"
+    assert abs(sol.objective - ref.objective) <= 1e-7 * ref.objective
+    assert sol.solver == "ipm" and sol.iterations < 40
+
+
+def test_ipm_recovers_exact_dem_forces(packing):
+    exact = packing[0]
+    res = infer(exact, InferenceSettings(solver="ipm"))
+    assert res.solution.solver == "ipm" and res.solution.status == "optimal"
+    assert res.metrics["f_e"] < 1e-5
+
+
+def test_auto_uses_ipm_where_it_applies_and_clarabel_elsewhere(packing):
+    noisy = packing[1]
+    assert auto.choose(build_problem(noisy)) == "ipm"
+    for kw in (dict(method=1), dict(norm=1), dict(objective="squared"), dict(cone="pyramid")):
+        pb = build_problem(noisy, **kw)
+        assert ipm_.supports(pb)
+        assert auto.choose(pb) == "clarabel"
+        with pytest.raises(ValueError, match="use clarabel"):
+            ipm_.solve(pb)
+    # an option only Clarabel takes names Clarabel
+    assert auto.choose(build_problem(noisy), {"linear_solver": "faer"}) == "clarabel"
+    assert infer(noisy, InferenceSettings(method=1), truth=packing[0]).solution.solver == "clarabel"
+
+
+def test_a_failed_ipm_solve_falls_back_on_clarabel(packing):
+    pb = build_problem(packing[1])
+    sol = solve_with_fallback(pb, "auto", {"max_iter": 3})
+    # three iterations stop the ipm; Clarabel's chain gets only the common options, so it
+    # also stops: every attempt is recorded, none is called optimal
+    assert sol.attempts[0] == "as given: max_iter"
+    assert sol.attempts[1].startswith("clarabel: ")
+    sol = solve_with_fallback(pb, "ipm", {"step_fraction": 1e-12})
+    assert sol.attempts[0].startswith("as given: ") and not sol.attempts[0].endswith("optimal")
+    assert sol.attempts[1] == "clarabel: optimal" and sol.solver == "clarabel" and sol.ok
