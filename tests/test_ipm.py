@@ -90,6 +90,15 @@ def test_ipm_reaches_clarabels_optimum(packing, method, lam):
     assert sol.solver == "ipm" and sol.iterations < 40
 
 
+def test_mixed_precision_reaches_the_same_optimum(packing):
+    pb = build_problem(packing[1])
+    double, mixed = solve(pb, "ipm"), solve(pb, "ipm", precision="mixed")
+    assert mixed.status == "optimal" and "single precision" in mixed.formulation
+    assert abs(mixed.objective - double.objective) <= 1e-8 * double.objective
+    with pytest.raises(ValueError, match="precision"):
+        solve(pb, "ipm", precision="half")
+
+
 def test_ipm_recovers_exact_dem_forces(packing):
     exact = packing[0]
     res = infer(exact, InferenceSettings(solver="ipm"))

@@ -30,7 +30,7 @@ def main(argv=None) -> None:
     ap.add_argument("--out", type=Path, default=OUT)
     args = ap.parse_args(argv)
     exact, noisy, ds_name = benchmark_dataset()
-    reference = solve(build_problem(noisy), tol=1e-10, formulation="aux", linear_solver="qdldl",
+    reference = solve(build_problem(noisy), "clarabel", tol=1e-10, formulation="aux", linear_solver="qdldl",
                       max_iter=400).objective
     setups = timed_setups(exact, noisy)
     times: dict[str, list[float]] = {k: [] for k in setups}

@@ -39,6 +39,8 @@ def provenance() -> dict:
     import clarabel
     import scipy
 
+    from harness.inference.solvers.ipm_ import _mkl_version
+
     def git(*a):
         try:
             return subprocess.run(["git", *a], capture_output=True, text=True,
@@ -48,7 +50,7 @@ def provenance() -> dict:
     return {
         "git_commit": git("rev-parse", "HEAD"), "git_dirty": bool(git("status", "--porcelain", "--",
                                                                         "harness/inference")),
-        "clarabel": clarabel.__version__, "numpy": np.__version__, "scipy": scipy.__version__,
+        "clarabel": clarabel.__version__, "mkl": _mkl_version(), "numpy": np.__version__, "scipy": scipy.__version__,
         "python": platform.python_version(), "machine": platform.machine(),
         "processor": platform.processor(), "cpu_count": os.cpu_count(),
         "load_average_at_start": os.getloadavg(),
@@ -56,7 +58,14 @@ def provenance() -> dict:
     }
 
 
-CONFIGS = {"faer1": dict(), "faer2": dict(max_threads=2), "qdldl": dict(linear_solver="qdldl")}
+#: set-ups: (back-end, options). "ipm" is the default back-end's choice for these problems.
+CONFIGS = {
+    "ipm": ("ipm", dict()),
+    "ipm_mixed": ("ipm", dict(precision="mixed")),
+    "faer1": ("clarabel", dict(linear_solver="faer")),
+    "faer2": ("clarabel", dict(linear_solver="faer", max_threads=2)),
+    "qdldl": ("clarabel", dict(linear_solver="qdldl")),
+}
 
 
 def one_row(n: int, config: str, time_limit: float) -> dict:
@@ -66,9 +75,11 @@ def one_row(n: int, config: str, time_limit: float) -> dict:
     ds = add_stress_noise(ds, 1.0, np.random.default_rng(0))
     gen = time.perf_counter() - t0
     pb = build_problem(ds)
-    sol = solve(pb, time_limit=time_limit, **CONFIGS[config])
+    solver, options = CONFIGS[config]
+    sol = solve(pb, solver, time_limit=time_limit, **options)
     return dict(n_particles=ds.n_particles, n_contacts=ds.n_contacts, n_equations=pb.n_equations,
-                n_unknowns=pb.n_unknowns, config=config, status=sol.status,
+                n_unknowns=pb.n_unknowns, config=config, solver=sol.solver, status=sol.status,
+                formulation=sol.formulation, load_average_1min=os.getloadavg()[0],
                 iterations=sol.iterations, build_seconds=sol.build_seconds,
                 solve_seconds=sol.solve_seconds, objective=sol.objective, generate_seconds=gen,
                 peak_rss_mb=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
@@ -87,7 +98,7 @@ def main(argv=None) -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--sizes", type=int, nargs="+", default=[600, 2500, 10000, 20000])
     ap.add_argument("--time-limit", type=float, default=600.0)
-    ap.add_argument("--configs", nargs="+", default=["faer1"], choices=sorted(CONFIGS))
+    ap.add_argument("--configs", nargs="+", default=["ipm"], choices=sorted(CONFIGS))
     ap.add_argument("--append", action="store_true", help="add rows to an existing scaling.csv")
     ap.add_argument("--one", type=int, help=argparse.SUPPRESS)  # internal: one size, JSON out
     args = ap.parse_args(argv)
@@ -128,7 +139,7 @@ def plot(df: pd.DataFrame) -> None:
     ax.axhline(60, color="grey", ls=":", lw=1)
     ax.set_xlabel("particles")
     ax.set_ylabel("build + solve time (s)")
-    ax.set_title("literal Eq. 12, Clarabel (x: not optimal)", fontsize=9)
+    ax.set_title("literal Eq. 12 (x: not optimal)", fontsize=9)
     ax.legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(OUT / "scaling.png", dpi=120)

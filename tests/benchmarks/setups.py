@@ -64,14 +64,13 @@ def settings_problem(ds: Dataset, s: InferenceSettings) -> Problem:
                          cone=s.cone, facets=s.facets)
 
 
-#: our set-ups on the literal Eq. 12 (back-end keyword arguments of clarabel_.solve)
-OURS: dict[str, dict[str, Any]] = {
-    "ours: default (direct, qdldl)": dict(),
-    "ours: direct, faer 1 thread": dict(linear_solver="faer"),
-    "ours: aux, faer": dict(formulation="aux", linear_solver="faer"),
-    "ours: aux, qdldl": dict(formulation="aux", linear_solver="qdldl"),
-    "ours: direct, faer, step 0.99": dict(linear_solver="faer", max_step_fraction=0.99),
-    "ours: direct, faer 2 threads": dict(linear_solver="faer", max_threads=2),
+#: our set-ups on the literal Eq. 12: name -> (back-end, its keyword arguments). The
+#: Clarabel variants measured and rejected earlier (aux formulation, step 0.99, 2 faer
+#: threads) are in results/inference_scaling/README.md.
+OURS: dict[str, tuple[str, dict[str, Any]]] = {
+    "ours: default (auto = ipm, normal equations, Pardiso)": ("auto", dict()),
+    "ours: clarabel, direct, qdldl": ("clarabel", dict()),
+    "ours: clarabel, direct, faer 1 thread": ("clarabel", dict(linear_solver="faer")),
 }
 
 
@@ -134,8 +133,8 @@ def timed_setups(exact: Dataset, noisy: Dataset, name: str = "") -> dict[str, Ca
     """name -> a call that solves the benchmark problem and returns its objective (N m)."""
     problem = build_problem(noisy)
     out: dict[str, Callable[[], float]] = {}
-    for name, kw in OURS.items():
-        out[name] = lambda kw=kw: solve(problem, **kw).require_optimal().objective
+    for name, (solver, kw) in OURS.items():
+        out[name] = lambda solver=solver, kw=kw: solve(problem, solver, **kw).require_optimal().objective
     cand = candidate_settings()
     if cand is not None:
         cp_problem = settings_problem(noisy, cand)

@@ -43,6 +43,12 @@ _STATUS = {"optimal": "optimal", "max_iter": "max_iter", "time_limit": "time_lim
            "numerical_error": "numerical_error"}
 
 
+#: relative residual of the Newton equations above which mixed precision turns to double
+MIXED_SWITCH = 1e-10
+#: problems with at least this many unknowns factor on every core by default
+THREADED_UNKNOWNS = 20_000
+
+
 def supports(problem: Problem) -> str:
     """Why this back-end cannot solve ``problem`` ("" when it can)."""
     if problem.method == 1:
@@ -119,24 +125,32 @@ class _SocScaling:
         v /= np.sqrt(2.0 * (w[:, 0] + 1.0))[:, None]  # v = w^(1/2) in the Jordan algebra
         return cls((ds / dy) ** 0.25, v)
 
+    def __post_init__(self) -> None:
+        self.u = self.v.copy()
+        self.u[:, 1:] *= -1.0                     # u = J v
+        self.vv = np.einsum("ij,ij->i", self.v, self.v)
+
+    def inverse_square_matrices(self) -> np.ndarray:
+        """(p, d, d) matrices W^-2 = (I + 4|u|^2 u u' - 2 u v' - 2 v u') / eta^2."""
+        u, v = self.u, self.v
+        M = (4.0 * self.vv[:, None, None] * u[:, :, None] * u[:, None, :]
+             - 2.0 * (u[:, :, None] * v[:, None, :] + v[:, :, None] * u[:, None, :]))
+        idx = np.arange(v.shape[1])
+        M[:, idx, idx] += 1.0
+        return M / (self.eta**2)[:, None, None]
+
     def apply2(self, X: np.ndarray, inverse: bool = False) -> np.ndarray:
         """W^2 X = eta^2 (X + 4|v|^2 v (v.X) - 2 v (u.X) - 2 u (v.X)), u = J v; W^-2 X
-        the same with u and v exchanged and 1 / eta^2."""
-        v = self.v
-        u = v.copy()
-        u[:, 1:] *= -1.0
-        if inverse:
-            u, v = v, u
+        the same with u and v exchanged and 1 / eta^2. (Applying the 3x3 matrices to the
+        friction cones instead lost the accuracy of the last iterations: measured.)"""
+        v, u = (self.u, self.v) if inverse else (self.v, self.u)
         vx, ux = np.einsum("ij,ij->i", v, X), np.einsum("ij,ij->i", u, X)
-        vv = np.einsum("ij,ij->i", v, v)
-        out = X + ((4.0 * vv * vx - 2.0 * ux)[:, None] * v - (2.0 * vx)[:, None] * u)
+        out = X + ((4.0 * self.vv * vx - 2.0 * ux)[:, None] * v - (2.0 * vx)[:, None] * u)
         return out * ((1.0 / self.eta**2) if inverse else self.eta**2)[:, None]
 
     def apply(self, X: np.ndarray, inverse: bool = False) -> np.ndarray:
         """W X, or W^-1 X = (2 u u' - J) X / eta with u = J v."""
-        v = self.v.copy()
-        if inverse:
-            v[:, 1:] *= -1.0
+        v = self.u if inverse else self.v
         out = 2.0 * np.einsum("ij,ij->i", v, X)[:, None] * v
         out[:, 0] -= X[:, 0]
         out[:, 1:] += X[:, 1:]
@@ -292,19 +306,13 @@ class _Newton:
 
     def __init__(self, ops: _Operators, factor: PardisoCholesky, W: _Scaling, reg: float):
         self.ops, self.W, lay = ops, W, ops.lay
+        self.residual = 0.0  # relative residual of the last solve's Newton equations
         n = ops.n
         (b1, b2), small = W.big, W.small
         e1, e2 = 1.0 / b1.eta[0] ** 2, 1.0 / b2.eta[0] ** 2
-        # 3x3 blocks: Dmu W^-2 Dmu with W^-2 = (I + 4|u|^2 u u' - 2 u v' - 2 v u') / eta^2
-        v = small.v
-        u = v.copy()
-        u[:, 1:] *= -1.0
-        uu = np.einsum("ij,ij->i", u, u)
-        Winv2 = (np.eye(3)[None] + 4.0 * uu[:, None, None] * u[:, :, None] * u[:, None, :]
-                 - 2.0 * (u[:, :, None] * v[:, None, :] + v[:, :, None] * u[:, None, :]))
-        Winv2 /= (small.eta ** 2)[:, None, None]
+        # 3x3 blocks: Dmu W^-2 Dmu
         dmu = ops.dmu.reshape(-1, 3)
-        H = Winv2 * dmu[:, :, None] * dmu[:, None, :]
+        H = small.inverse_square_matrices() * dmu[:, :, None] * dmu[:, None, :]
         values = e1 * ops.p1 + e2 * ops.p2
         hv = np.concatenate([H[:, ops.iu, ops.ju].ravel(), 1.0 / W.w_nn ** 2])
         values[ops.blk_pos] += hv  # the contacts' blocks do not overlap
@@ -316,9 +324,7 @@ class _Newton:
         # rank-4 term U C U' from the two large cones
         cols, cinv = [], np.zeros((4, 4))
         for k, (sc, sl) in enumerate(((b1, lay.k1), (b2, lay.k2))):
-            vk = sc.v[0]
-            uk = vk.copy()
-            uk[1:] *= -1.0
+            vk, uk = sc.v[0], sc.u[0]
             yu, yv = np.zeros(lay.size), np.zeros(lay.size)
             yu[sl], yv[sl] = uk, vk
             cols += [ops.GT(yu), ops.GT(yv)]
@@ -360,11 +366,12 @@ class _Newton:
         near the optimum."""
         ops = self.ops
         dz, ds, dy = self._solve_once(lam, bx, bz, bs)
-        scale = 1e-13 * max(float(np.abs(bx).max()), float(np.abs(bz).max()), 1e-300)
-        for _ in range(refine):
+        scale = max(float(np.abs(bx).max()), float(np.abs(bz).max()), 1e-300)
+        for _ in range(refine + 1):
             r1 = bx - ops.GT(dy)
             r2 = bz - ops.G(dz) - ds
-            if max(float(np.abs(r1).max()), float(np.abs(r2).max())) <= scale:
+            self.residual = max(float(np.abs(r1).max()), float(np.abs(r2).max())) / scale
+            if self.residual <= 1e-13:
                 break
             cz, cs, cy = self._solve_once(lam, r1, r2, np.zeros_like(bs))
             dz, ds, dy = dz + cz, ds + cs, dy + cy
@@ -406,18 +413,29 @@ def solve(
     time_limit: float | None = None,
     step_fraction: float = 0.95,
     regularization: float = 1e-16,
+    threads: int | None = None,
+    precision: str = "double",
     verbose: bool = False,
     sigma_rule: str = "gap",
 ) -> Solution:
     """Solve the literal Eq. 12 (see the module docstring). ``tol``: relative duality gap
-    and feasibility (Clarabel's criteria); ValueError for a problem form this back-end
+    and feasibility (Clarabel's criteria); ``threads``: Pardiso's threads (None: one below
+    THREADED_UNKNOWNS unknowns, where a second thread was measured to cost more than it
+    gives, else all cores; 0: all cores); ``precision`` "mixed": factor in single
+    precision, refined in double, until the refinement no longer reaches MIXED_SWITCH,
+    then in double. ValueError for a problem form this back-end
     does not solve."""
     why = supports(problem)
     if why:
         raise ValueError(f"the ipm back-end does not solve {why}; use clarabel")
     t0 = time.perf_counter()
     ops = _Operators(problem)
-    factor = PardisoCholesky(ops.pattern)
+    if threads is None:
+        threads = 1 if ops.n < THREADED_UNKNOWNS else 0
+    if precision not in ("double", "mixed"):
+        raise ValueError(f"precision must be 'double' or 'mixed', not {precision!r}")
+    factor = PardisoCholesky(ops.pattern, threads=threads, single=precision == "mixed")
+    switched_at = None
     t1 = time.perf_counter()
     lay, c, h = ops.lay, ops.c, ops.h
     status, it = "max_iter", 0
@@ -450,6 +468,12 @@ def solve(
             newton = _Newton(ops, factor, W, regularization)
             # predictor (affine scaling)
             dz_a, ds_a, dy_a = newton.solve(lam, -rx, -rz, -lay.prod(lam, lam))
+            if factor.single and newton.residual > MIXED_SWITCH:
+                # single precision no longer refines to the accuracy needed: double from now on
+                factor = PardisoCholesky(ops.pattern, threads=threads)
+                switched_at = it
+                newton = _Newton(ops, factor, W, regularization)
+                dz_a, ds_a, dy_a = newton.solve(lam, -rx, -rz, -lay.prod(lam, lam))
             alpha_a = min(1.0, lay.step(s, ds_a), lay.step(y, dy_a))
             if sigma_rule == "gap":
                 sigma = max(0.0, min(1.0, float((s + alpha_a * ds_a) @ (y + alpha_a * dy_a)) / gap)) ** 3
@@ -474,7 +498,11 @@ def solve(
         problem, x, native_status=status, status_map=_STATUS, iterations=it,
         primal_residual=pres, dual_residual=dres, build_seconds=t1 - t0, solve_seconds=t2 - t1,
         solver="ipm", solver_version=f"harness ipm, MKL Pardiso {_mkl_version()}",
-        formulation=f"normal equations, {factor.factor_nnz} in the factor")
+        formulation=f"normal equations, {factor.factor_nnz} in the factor, "
+                    f"{factor.factor_mflop} Mflop per factorisation"
+                    + ("" if precision == "double" else
+                       f", single precision until iteration {switched_at}" if switched_at is not None
+                       else ", single precision throughout"))
 
 
 def _mkl_version() -> str:

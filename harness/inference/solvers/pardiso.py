@@ -60,9 +60,10 @@ def mkl_available() -> bool:
 
 class PardisoCholesky:
     """Symbolic factorisation of one sparsity pattern, numeric factorisations of its values,
-    on ``threads`` MKL threads (0: MKL's default, all cores)."""
+    on ``threads`` MKL threads (0: MKL's default, all cores); ``single``: factor and solve
+    in single precision (half the memory, about twice the speed; the caller refines)."""
 
-    def __init__(self, pattern: sp.csr_matrix, threads: int = 1):
+    def __init__(self, pattern: sp.csr_matrix, threads: int = 1, single: bool = False):
         pattern = sp.csr_matrix(pattern)
         if not pattern.has_sorted_indices:
             raise ValueError("the pattern needs sorted indices")
@@ -79,8 +80,12 @@ class PardisoCholesky:
         self._iparm[7] = 0    # no iterative refinement inside Pardiso (the caller refines)
         self._iparm[9] = 13   # pivot perturbation 1e-13 (unused for SPD)
         self._iparm[17] = -1  # report nnz(L)
+        self._iparm[18] = -1  # report the factorisation's floating-point operations
         self._iparm[34] = 1   # zero-based indices
-        self._data = np.zeros(self.nnz)
+        self.single = bool(single)
+        self._iparm[27] = int(self.single)  # single-precision arrays and arithmetic
+        self._dtype = np.float32 if self.single else np.float64
+        self._data = np.zeros(self.nnz, dtype=self._dtype)
         self._perm = np.zeros(0, dtype=np.int32)
         self._call(11, np.zeros(self.n))  # analysis
 
@@ -89,12 +94,17 @@ class PardisoCholesky:
         """Non-zeros of the Cholesky factor (after the analysis)."""
         return int(self._iparm[17])
 
+    @property
+    def factor_mflop(self) -> int:
+        """Millions of floating-point operations of one numeric factorisation (after it)."""
+        return int(self._iparm[18])
+
     def _call(self, phase: int, b: np.ndarray) -> np.ndarray:
-        b = np.asfortranarray(b, dtype=float)
+        b = np.asfortranarray(b, dtype=self._dtype)
         x = np.zeros_like(b)
         err = ctypes.c_int32(0)
         i32 = ctypes.POINTER(ctypes.c_int32)
-        f64 = ctypes.POINTER(ctypes.c_double)
+        f64 = ctypes.c_void_p
         one = ctypes.c_int32(1)
         before = self._lib.MKL_Set_Num_Threads_Local(self.threads)
         self._lib.pardiso(self._pt.ctypes.data_as(ctypes.POINTER(ctypes.c_int64)), ctypes.byref(one),
@@ -116,8 +126,8 @@ class PardisoCholesky:
         self._call(22, np.zeros(self.n))
 
     def solve(self, rhs: np.ndarray) -> np.ndarray:
-        """The solution of (the last factored matrix) x = rhs."""
-        return np.ascontiguousarray(self._call(33, rhs))
+        """The solution of (the last factored matrix) x = rhs (float64)."""
+        return np.ascontiguousarray(self._call(33, rhs), dtype=np.float64)
 
     def __del__(self):
         try:
