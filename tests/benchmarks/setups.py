@@ -5,7 +5,7 @@ The problem is a shipped dataset (default the paper's 591-sphere uniaxial packin
 a silent fallback. Two environment variables make a change timeable without editing:
 
     HARNESS_BENCH_DATASET=uniaxial_N2500_E1GPa_P0.1MPa
-    HARNESS_BENCH_SETTINGS='{"tol": 1e-7, "solver_options": {"linear_solver": "qdldl"}}'
+    HARNESS_BENCH_SETTINGS='{"solver": "clarabel", "solver_options": {"linear_solver": "faer"}}'
 
 HARNESS_BENCH_SETTINGS holds InferenceSettings fields (JSON); it is timed as the set-up
 "candidate" beside the built-in ones.

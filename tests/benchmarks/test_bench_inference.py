@@ -1,6 +1,6 @@
 """Timing of the literal Eq. 12 (norm form, exact cones) on the benchmark problem
 (tests/benchmarks/setups.py: a shipped dataset with stress noise, 591 spheres by
-default): our Clarabel set-ups against the CVXPY peers at their best.
+default): our set-ups (the default ipm, Clarabel) against the CVXPY peers at their best.
 
     python3 -m pytest tests/benchmarks --benchmarks --benchmark-enable
 
@@ -24,7 +24,7 @@ def problem_data():
 
 @pytest.fixture(scope="module")
 def reference(problem_data):
-    ref = solve(build_problem(problem_data[1]), tol=1e-10, formulation="aux",
+    ref = solve(build_problem(problem_data[1]), "clarabel", tol=1e-10, formulation="aux",
                 linear_solver="qdldl", max_iter=400)
     assert ref.status in ("optimal", "inaccurate")
     return ref.objective

@@ -414,7 +414,7 @@ def solve(
     step_fraction: float = 0.95,
     regularization: float = 1e-16,
     threads: int | None = None,
-    precision: str = "double",
+    precision: str | None = None,
     verbose: bool = False,
     sigma_rule: str = "gap",
 ) -> Solution:
@@ -423,7 +423,9 @@ def solve(
     THREADED_UNKNOWNS unknowns, where a second thread was measured to cost more than it
     gives, else all cores; 0: all cores); ``precision`` "mixed": factor in single
     precision, refined in double, until the refinement no longer reaches MIXED_SWITCH,
-    then in double. ValueError for a problem form this back-end
+    then in double; "double" throughout; None: "mixed" from THREADED_UNKNOWNS unknowns
+    (measured 1.3x faster at 175,000 unknowns, same objective to 1e-13), else "double".
+    ValueError for a problem form this back-end
     does not solve."""
     why = supports(problem)
     if why:
@@ -432,6 +434,8 @@ def solve(
     ops = _Operators(problem)
     if threads is None:
         threads = 1 if ops.n < THREADED_UNKNOWNS else 0
+    if precision is None:
+        precision = "double" if ops.n < THREADED_UNKNOWNS else "mixed"
     if precision not in ("double", "mixed"):
         raise ValueError(f"precision must be 'double' or 'mixed', not {precision!r}")
     factor = PardisoCholesky(ops.pattern, threads=threads, single=precision == "mixed")
