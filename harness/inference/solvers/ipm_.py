@@ -25,6 +25,7 @@ ValueError: use Clarabel for them (the "auto" back-end does).
 
 from __future__ import annotations
 
+import functools
 import importlib.metadata
 import logging
 import time
@@ -32,6 +33,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse as sp
+from threadpoolctl import threadpool_limits
 
 from ..problem import Problem
 from ..solution import Solution
@@ -43,6 +45,14 @@ _STATUS = {"optimal": "optimal", "max_iter": "max_iter", "time_limit": "time_lim
            "numerical_error": "numerical_error"}
 
 
+#: smallest eigenvalue of each cone's part of the starting s and y (scaled units): on 16
+#: shipped-packing cases (2 packings, exact and noisy, methods 2/3, lambda 0.01-100) 0.1
+#: took 232 iterations in all, 1 took 298, 10 took 389, 0.01 266, 0.4 243
+#: (python /tmp floor sweep, 2026-12-13)
+LIFT_FLOOR = 0.1
+#: relative residual of the Newton equations at which refinement stops (1e-13 to 1e-5 gave
+#: the same iterations and objectives on 16 shipped-packing cases; 1e-9 is 15 % faster than 1e-13)
+REFINE_TOL = 1e-9
 #: relative residual of the Newton equations above which mixed precision turns to double
 MIXED_SWITCH = 1e-10
 #: problems with at least this many unknowns factor on every core by default
@@ -371,7 +381,7 @@ class _Newton:
             r1 = bx - ops.GT(dy)
             r2 = bz - ops.G(dz) - ds
             self.residual = max(float(np.abs(r1).max()), float(np.abs(r2).max())) / scale
-            if self.residual <= 1e-13:
+            if self.residual <= REFINE_TOL:
                 break
             cz, cs, cy = self._solve_once(lam, r1, r2, np.zeros_like(bs))
             dz, ds, dy = dz + cz, ds + cs, dy + cy
@@ -400,11 +410,23 @@ def _initial_point(ops: _Operators, factor: PardisoCholesky):
     z = newton.solve_normal(ops.GT(ops.h))   # G'G z = G' h
     s = ops.h - ops.G(z)
     y = ops.G(newton.solve_normal(-ops.c))          # y = G (G'G)^-1 (-c)
-    lay.lift(s)
-    lay.lift(y)
+    lay.lift(s, LIFT_FLOOR)
+    lay.lift(y, LIFT_FLOOR)
     return z, s, y
 
 
+def _one_blas_thread(fn):
+    """Run ``fn`` with NumPy's BLAS on one thread: its products here are small, and on two
+    threads OpenBLAS spent 2.4 times the CPU time of one (0.68 s against 1.65 s on the
+    591-sphere problem, measured beside a two-worker job)."""
+    @functools.wraps(fn)
+    def wrapper(problem: Problem, **options) -> Solution:
+        with threadpool_limits(limits=1, user_api="blas"):
+            return fn(problem, **options)
+    return wrapper
+
+
+@_one_blas_thread
 def solve(
     problem: Problem,
     *,
@@ -416,7 +438,6 @@ def solve(
     threads: int | None = None,
     precision: str | None = None,
     verbose: bool = False,
-    sigma_rule: str = "gap",
 ) -> Solution:
     """Solve the literal Eq. 12 (see the module docstring). ``tol``: relative duality gap
     and feasibility (Clarabel's criteria); ``threads``: Pardiso's threads (None: one below
@@ -479,10 +500,8 @@ def solve(
                 newton = _Newton(ops, factor, W, regularization)
                 dz_a, ds_a, dy_a = newton.solve(lam, -rx, -rz, -lay.prod(lam, lam))
             alpha_a = min(1.0, lay.step(s, ds_a), lay.step(y, dy_a))
-            if sigma_rule == "gap":
-                sigma = max(0.0, min(1.0, float((s + alpha_a * ds_a) @ (y + alpha_a * dy_a)) / gap)) ** 3
-            else:
-                sigma = (1.0 - alpha_a) ** 3
+            # Mehrotra's centring from the affine step's gap ((1 - alpha_a)^3 measured no better)
+            sigma = max(0.0, min(1.0, float((s + alpha_a * ds_a) @ (y + alpha_a * dy_a)) / gap)) ** 3
             # corrector: centring and the second-order term
             cross = lay.prod(W.apply(lay, ds_a, True), W.apply(lay, dy_a))
             bs = -lay.prod(lam, lam) - cross + sigma * mu * lay.e
