@@ -53,8 +53,11 @@ LIFT_FLOOR = 0.1
 #: relative residual of the Newton equations at which refinement stops (1e-13 to 1e-5 gave
 #: the same iterations and objectives on 16 shipped-packing cases; 1e-9 is 15 % faster than 1e-13)
 REFINE_TOL = 1e-9
-#: relative residual of the Newton equations above which mixed precision turns to double
-MIXED_SWITCH = 1e-10
+#: most refinement steps per Newton solve (25 with a single-precision factor: no faster)
+REFINE_STEPS = 5
+#: relative residual of the Newton equations above which mixed precision turns to double:
+#: the refinement did not reach REFINE_TOL
+MIXED_SWITCH = REFINE_TOL
 #: problems with at least this many unknowns factor on every core by default
 THREADED_UNKNOWNS = 20_000
 
@@ -368,8 +371,7 @@ class _Newton:
             dz += approx(res)
         return dz
 
-    def solve(self, lam: np.ndarray, bx: np.ndarray, bz: np.ndarray, bs: np.ndarray,
-              refine: int = 5):
+    def solve(self, lam: np.ndarray, bx: np.ndarray, bz: np.ndarray, bs: np.ndarray):
         """(dz, ds, dy) with G' dy = bx, G dz + ds = bz, lam o (W dy + W^-1 ds) = bs,
         refined on the first two equations (the third holds by construction): the normal
         equations alone lose the accuracy of dy = W^-2 (G dz - ...) where W^-2 is large,
@@ -377,7 +379,7 @@ class _Newton:
         ops = self.ops
         dz, ds, dy = self._solve_once(lam, bx, bz, bs)
         scale = max(float(np.abs(bx).max()), float(np.abs(bz).max()), 1e-300)
-        for _ in range(refine + 1):
+        for _ in range(REFINE_STEPS + 1):
             r1 = bx - ops.GT(dy)
             r2 = bz - ops.G(dz) - ds
             self.residual = max(float(np.abs(r1).max()), float(np.abs(r2).max())) / scale
@@ -443,7 +445,7 @@ def solve(
     and feasibility (Clarabel's criteria); ``threads``: Pardiso's threads (None: one below
     THREADED_UNKNOWNS unknowns, where a second thread was measured to cost more than it
     gives, else all cores; 0: all cores); ``precision`` "mixed": factor in single
-    precision, refined in double, until the refinement no longer reaches MIXED_SWITCH,
+    precision, refined in double, until the refinement no longer reaches REFINE_TOL,
     then in double; "double" throughout; None: "mixed" from THREADED_UNKNOWNS unknowns
     (measured 1.3x faster at 175,000 unknowns, same objective to 1e-13), else "double".
     ValueError for a problem form this back-end
