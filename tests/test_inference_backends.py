@@ -166,9 +166,10 @@ def test_an_optimal_status_beaten_by_an_earlier_feasible_point_is_refuted(noisy)
     from harness.inference.attempts import Attempt, solve_with_fallback, violation
 
     pb = build_problem(noisy)
-    sol = solve_with_fallback(pb, options=dict(tol=1e-10, max_iter=13),
+    # Clarabel, whose 13th iterate is still short of tol 1e-10 here (the ipm gets there)
+    sol = solve_with_fallback(pb, "clarabel", options=dict(tol=1e-10, max_iter=13),
                               chain=(Attempt("loose", dict(tol=1e-1, max_iter=200)),))
-    first = solve(pb, tol=1e-10, max_iter=13)
+    first = solve(pb, "clarabel", tol=1e-10, max_iter=13)
     assert first.status != "optimal" and violation(pb, pb.unknowns(first.forces_n)) <= 1e-7
     assert sol.status == "inaccurate" and "refuted" in sol.attempts[-1], sol.attempts
 
