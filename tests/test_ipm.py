@@ -36,6 +36,14 @@ def cone_pairs(draw):
     return _interior(draw, d), _interior(draw, d)
 
 
+@st.composite
+def point_and_vector(draw):
+    """(1, d) interior point of a cone and a (1, d) vector of the same size."""
+    d = draw(st.integers(2, 6))
+    vec = np.array(draw(st.lists(ENTRY, min_size=d, max_size=d)))
+    return _interior(draw, d)[None, :], vec[None, :]
+
+
 @settings(max_examples=200, deadline=None)
 @given(cone_pairs())
 def test_nesterov_todd_scaling_maps_both_points_to_the_same_lambda(pair):
@@ -52,10 +60,9 @@ def test_nesterov_todd_scaling_maps_both_points_to_the_same_lambda(pair):
 
 
 @settings(max_examples=200, deadline=None)
-@given(cone_pairs(), st.lists(ENTRY, min_size=6, max_size=6))
-def test_step_length_stops_on_the_boundary(pair, direction):
-    x = pair[0][None, :]
-    d = np.array(direction[: x.shape[1]])[None, :]
+@given(point_and_vector())
+def test_step_length_stops_on_the_boundary(case):
+    x, d = case
     alpha = ipm_._soc_step(x, d)
     if np.isinf(alpha):
         assert ipm_._soc_min_eig(x + 10.0 * d)[0] >= -1e-9 * np.abs(x + 10 * d).max()
@@ -66,10 +73,9 @@ def test_step_length_stops_on_the_boundary(pair, direction):
 
 
 @settings(max_examples=100, deadline=None)
-@given(cone_pairs(), st.lists(ENTRY, min_size=6, max_size=6))
-def test_jordan_division_inverts_the_product(pair, b):
-    lam = pair[0][None, :]
-    rhs = np.array(b[: lam.shape[1]])[None, :]
+@given(point_and_vector())
+def test_jordan_division_inverts_the_product(case):
+    lam, rhs = case
     x = ipm_._soc_div(lam, rhs)
     assert np.allclose(ipm_._soc_prod(lam, x), rhs, atol=1e-7 * max(1.0, np.abs(x).max() * np.abs(lam).max()))
 

@@ -55,9 +55,6 @@ LIFT_FLOOR = 0.1
 REFINE_TOL = 1e-9
 #: most refinement steps per Newton solve (25 with a single-precision factor: no faster)
 REFINE_STEPS = 5
-#: relative residual of the Newton equations above which mixed precision turns to double:
-#: the refinement did not reach REFINE_TOL
-MIXED_SWITCH = REFINE_TOL
 #: problems with at least this many unknowns factor on every core by default
 THREADED_UNKNOWNS = 20_000
 
@@ -231,20 +228,19 @@ class _Scaling:
                    np.sqrt(s[lay.nn] / y[lay.nn]))
 
     def apply(self, lay: _Layout, x: np.ndarray, inverse: bool = False) -> np.ndarray:
-        out = np.empty_like(x)
-        parts = (*self.big, self.small)
-        for sc, a, o in zip(parts, lay.socs(x), lay.socs(out)):
-            o[:] = sc.apply(a, inverse)
-        out[lay.nn] = x[lay.nn] / self.w_nn if inverse else x[lay.nn] * self.w_nn
-        return out
+        """W x, or W^-1 x."""
+        return self._per_cone(lay, x, "apply", inverse, self.w_nn)
 
     def apply2(self, lay: _Layout, x: np.ndarray, inverse: bool = False) -> np.ndarray:
         """W^2 x, or W^-2 x."""
+        return self._per_cone(lay, x, "apply2", inverse, self.w_nn**2)
+
+    def _per_cone(self, lay: _Layout, x: np.ndarray, method: str, inverse: bool,
+                  nn_scale: np.ndarray) -> np.ndarray:
         out = np.empty_like(x)
-        parts = (*self.big, self.small)
-        for sc, a, o in zip(parts, lay.socs(x), lay.socs(out)):
-            o[:] = sc.apply2(a, inverse)
-        out[lay.nn] = x[lay.nn] / self.w_nn**2 if inverse else x[lay.nn] * self.w_nn**2
+        for sc, a, o in zip((*self.big, self.small), lay.socs(x), lay.socs(out)):
+            o[:] = getattr(sc, method)(a, inverse)
+        out[lay.nn] = x[lay.nn] / nn_scale if inverse else x[lay.nn] * nn_scale
         return out
 
 
@@ -329,8 +325,7 @@ class _Newton:
         values = e1 * ops.p1 + e2 * ops.p2
         hv = np.concatenate([H[:, ops.iu, ops.ju].ravel(), 1.0 / W.w_nn ** 2])
         values[ops.blk_pos] += hv  # the contacts' blocks do not overlap
-        self.reg = reg * max(1.0, float(values[ops.diag_pos].max(initial=1.0)))
-        values[ops.diag_pos] += self.reg
+        values[ops.diag_pos] += reg * max(1.0, float(values[ops.diag_pos].max(initial=1.0)))
         factor.factor(values)
         self.factor = factor
         self.dt = np.array([e1, e2])
@@ -492,21 +487,22 @@ def solve(
             W = _Scaling.of(lay, s, y)
             lam = W.apply(lay, y)
             mu = gap / lay.degree
+            lam2 = lay.prod(lam, lam)
             newton = _Newton(ops, factor, W, regularization)
             # predictor (affine scaling)
-            dz_a, ds_a, dy_a = newton.solve(lam, -rx, -rz, -lay.prod(lam, lam))
-            if factor.single and newton.residual > MIXED_SWITCH:
-                # single precision no longer refines to the accuracy needed: double from now on
+            dz_a, ds_a, dy_a = newton.solve(lam, -rx, -rz, -lam2)
+            if factor.single and newton.residual > REFINE_TOL:
+                # single precision no longer refines to REFINE_TOL: double from now on
                 factor = PardisoCholesky(ops.pattern, threads=threads)
                 switched_at = it
                 newton = _Newton(ops, factor, W, regularization)
-                dz_a, ds_a, dy_a = newton.solve(lam, -rx, -rz, -lay.prod(lam, lam))
+                dz_a, ds_a, dy_a = newton.solve(lam, -rx, -rz, -lam2)
             alpha_a = min(1.0, lay.step(s, ds_a), lay.step(y, dy_a))
             # Mehrotra's centring from the affine step's gap ((1 - alpha_a)^3 measured no better)
             sigma = max(0.0, min(1.0, float((s + alpha_a * ds_a) @ (y + alpha_a * dy_a)) / gap)) ** 3
             # corrector: centring and the second-order term
             cross = lay.prod(W.apply(lay, ds_a, True), W.apply(lay, dy_a))
-            bs = -lay.prod(lam, lam) - cross + sigma * mu * lay.e
+            bs = -lam2 - cross + sigma * mu * lay.e
             dz, ds, dy = newton.solve(lam, -(1 - sigma) * rx, -(1 - sigma) * rz, bs)
             alpha = min(1.0, step_fraction * min(lay.step(s, ds), lay.step(y, dy)))
             if not alpha > 1e-10:

@@ -1,4 +1,4 @@
-"""Sparse Cholesky by Intel MKL Pardiso (through the ``mkl`` wheel that pypardiso finds).
+"""Sparse Cholesky by Intel MKL Pardiso (libmkl_rt of the ``mkl`` wheel, called by ctypes).
 
     factor = PardisoCholesky(pattern)      # ordering and symbolic factorisation, once
     factor.factor(values)                  # numeric factorisation, each time the values change
@@ -31,7 +31,7 @@ class PardisoError(RuntimeError):
 
 
 @functools.lru_cache(maxsize=1)
-def _mkl_pardiso():
+def _mkl():
     """MKL's pardiso entry point: $PYPARDISO_MKL_RT, the mkl wheel's lib/ of this
     environment, or the system's libmkl_rt (ImportError naming the wheel if none)."""
     candidates = [os.environ.get("PYPARDISO_MKL_RT", "")]
@@ -52,7 +52,7 @@ def _mkl_pardiso():
 def mkl_available() -> bool:
     """Whether MKL's Pardiso can be loaded here."""
     try:
-        _mkl_pardiso()
+        _mkl()
     except ImportError:
         return False
     return True
@@ -71,7 +71,7 @@ class PardisoCholesky:
         self.nnz = pattern.nnz
         self._ia = pattern.indptr.astype(np.int32)
         self._ja = pattern.indices.astype(np.int32)
-        self._lib = _mkl_pardiso()
+        self._lib = _mkl()
         self.threads = int(threads)
         self._pt = np.zeros(64, dtype=np.int64)
         self._iparm = np.zeros(64, dtype=np.int32)
