@@ -361,3 +361,23 @@ def test_a_check_with_nothing_to_compare_is_not_tested():
     assert [c["holds"] for c in checks] == [None, None]
     both = pd.DataFrame({"packing": ["591 spheres", "2500 spheres"], "P": [0.1, 0.5], "f_e_mean": [0.25, 0.4]})
     assert [c["holds"] for c in evaluate_checks(both, SimpleNamespace(expect=[flat, rising]))] == [False, True]
+
+
+def test_an_evaluator_that_infers_has_its_back_end_and_problem_code_in_the_key():
+    """The readings evaluator picks its back-end by name at run time: the key must still
+    change with that back-end's code and with the problem builder it calls."""
+    from harness.analysis.paper_readings import evaluate_reading
+    from harness.registry import SOLVERS, _closure_sources
+    from harness.scenarios.cache import code_material
+    import dataclasses
+
+    s = load_scenario(Path(__file__).parents[1] / "scenarios" / "study_table09_readings.toml")
+    p = expand(s, resolve=lambda name: name)[0]
+    assert p.evaluator == "harness.analysis.paper_readings:evaluate_reading"
+    code = code_material(p, dict(sorted(p.inference.items())))
+    assert code["solver"] == SOLVERS.get(p.inference.get("solver", "auto")).code_hash
+    clarabel = dict(p.inference, solver="clarabel")
+    other = code_material(dataclasses.replace(p, inference=clarabel), clarabel)
+    assert other["solver"] != code["solver"]
+    sources = "".join(_closure_sources(evaluate_reading))
+    assert "def build_problem(" in sources and "def infer(" in sources

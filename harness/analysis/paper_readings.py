@@ -36,6 +36,10 @@ import pandas as pd
 
 from ..dataset import Dataset
 from ..errors import UserError
+from ..inference import InferenceSettings, infer
+from ..inference.api import solve_settings
+from ..inference.problem import build_problem
+from ..inference.solvers import get_solver
 from ..metrics import force_errors
 from ..operators import stresses_from_forces
 from ..perturbations import apply_chain
@@ -77,11 +81,6 @@ def _touched(ds: Dataset, mask: np.ndarray) -> np.ndarray:
 
 def _solve(measured: Dataset, settings, drop_balance_of: np.ndarray | None = None):
     """(forces (N_c, 3) N, status) of one inference, optionally without some particles' balance rows."""
-    from ..inference import infer
-    from ..inference.api import solve_settings
-    from ..inference.problem import build_problem
-    from ..inference.solvers import get_solver
-
     if drop_balance_of is None or len(drop_balance_of) == 0:
         result = infer(measured, settings, true_contacts=~measured.virtual_mask, require_optimal=False)
         return result.forces_n, result.solution.status
@@ -96,8 +95,6 @@ def _solve(measured: Dataset, settings, drop_balance_of: np.ndarray | None = Non
 
 def evaluate_reading(point: Point) -> PointResult:
     """Perturb, infer and measure one point under ``point.inference["reading"]``."""
-    from ..inference import InferenceSettings
-
     inference = dict(point.inference)
     reading = inference.pop("reading", "spec")
     if reading not in READINGS:

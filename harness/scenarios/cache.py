@@ -27,6 +27,7 @@ from typing import Any
 
 import numpy as np
 
+from ..inference.solvers import DEFAULT_SOLVER
 from ..perturbations import chain_draws
 from ..registry import METHODS, METRICS, PERTURBATIONS, SOLVERS, code_hash
 
@@ -73,6 +74,12 @@ def code_material(point, canonical_inference: dict[str, Any]) -> dict[str, str]:
         if canonical_inference.get("solver"):
             code["solver"] = SOLVERS.get(canonical_inference["solver"]).code_hash
         code["reader"] = reader_for(point.dataset).code_hash
+    elif point.inference:
+        # another evaluator that infers (e.g. the paper readings) picks its back-end by name
+        # at run time, out of reach of its code closure: hash the back-end it will use
+        solver = point.inference.get("solver", DEFAULT_SOLVER)
+        if solver in SOLVERS:
+            code["solver"] = SOLVERS.get(solver).code_hash
     return code
 
 
