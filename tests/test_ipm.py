@@ -136,3 +136,40 @@ def test_a_failed_ipm_solve_falls_back_on_clarabel(packing):
     sol = solve_with_fallback(pb, "ipm", {"step_fraction": 1e-12})
     assert sol.attempts[0].startswith("as given: ") and not sol.attempts[0].endswith("optimal")
     assert sol.attempts[1] == "clarabel: optimal" and sol.solver == "clarabel" and sol.ok
+
+
+def test_repeated_correctors_reach_the_same_optimum_in_fewer_iterations(packing):
+    pb = build_problem(packing[1])
+    plain, corrected = solve(pb, "ipm", correctors=0), solve(pb, "ipm", correctors=1)
+    assert plain.status == corrected.status == "optimal"
+    assert abs(corrected.objective - plain.objective) <= 1e-7 * plain.objective
+    assert corrected.iterations < plain.iterations
+
+
+def _ill_conditioned_newton(pb, single: bool):
+    """The normal equations at a point whose cones are 1e-8 to 1 from their boundaries."""
+    ops = ipm_._Operators(pb)
+    lay, rng = ops.lay, np.random.default_rng(3)
+
+    def near_boundary() -> np.ndarray:
+        v = rng.standard_normal(lay.size)
+        for part in lay.socs(v):
+            part[:, 0] = np.linalg.norm(part[:, 1:], axis=1) + 10.0 ** rng.uniform(-8, 0, len(part))
+        v[lay.nn] = 10.0 ** rng.uniform(-8, 0, lay.nn.stop - lay.nn.start)
+        return v
+    W = ipm_._Scaling.of(lay, near_boundary(), near_boundary())
+    factor = ipm_.PardisoCholesky(ops.pattern, single=single)
+    return ipm_._Newton(ops, factor, W, 1e-16), rng.standard_normal(ops.n + 2)
+
+
+def test_conjugate_gradients_refine_what_a_single_precision_factor_cannot(packing):
+    pb = build_problem(packing[1])
+    newton, r = _ill_conditioned_newton(pb, single=True)
+    scale = np.linalg.norm(r)
+    plain = np.linalg.norm(r - newton.matvec(newton.approx(r))) / scale
+    cg = np.linalg.norm(r - newton.matvec(newton.cg_normal(r))) / scale
+    assert plain > 1e-4                     # the single-precision factor alone is far off
+    assert cg <= 10 * ipm_.CG_TOL and newton.cg_steps > 0
+    double, _ = _ill_conditioned_newton(pb, single=False)
+    assert np.allclose(newton.cg_normal(r), double.solve_normal(r), rtol=0, atol=1e-4 * np.abs(
+        double.solve_normal(r)).max())

@@ -6,8 +6,9 @@
               x_n >= 0 per frictionless contact.
 
 A primal-dual path-following method with Nesterov-Todd scaling and Mehrotra's
-predictor-corrector (the algorithm of CVXOPT's coneqp, L. Vandenberghe 2010), whose
-Newton step is solved on the normal equations in the unknowns alone,
+predictor-corrector (the algorithm of CVXOPT's coneqp, L. Vandenberghe 2010), plus a
+repeated corrector when the step is short (Carpenter, Lustig, Mulvey and Shanno 1993),
+whose Newton step is solved on the normal equations in the unknowns alone,
 
     G' W^-2 G = A_eq' A_eq / eta1^2 + A_st' A_st / eta2^2 + H + (rank 4),
 
@@ -15,9 +16,11 @@ where H is block diagonal (3 x 3 per contact) and the rank-4 term comes from the
 cones (W^-2 = (I + rank 2) / eta^2 for a second-order cone). The sparse part keeps one
 pattern, so its ordering and symbolic factorisation are done once; each iteration does one
 numeric Cholesky factorisation (MKL Pardiso) and the rank-4 term by Sherman-Morrison-
-Woodbury, with iterative refinement on the exact normal equations. A general conic solver
-(Clarabel) factors instead the KKT system, which keeps the 12 rows per particle of the two
-large cones beside the ~7 unknowns per particle.
+Woodbury, with iterative refinement on the exact Newton equations. Large problems factor
+in single precision, refined in double (by conjugate gradients preconditioned with the
+factor once plain refinement stalls), and switch to double when that stops paying. A
+general conic solver (Clarabel) factors instead the KKT system, which keeps the 12 rows
+per particle of the two large cones beside the ~7 unknowns per particle.
 
 Other problem forms (method 1, 1-norms, the squared objective, pyramids) are refused with
 ValueError: use Clarabel for them (the "auto" back-end does).
@@ -50,11 +53,30 @@ _STATUS = {"optimal": "optimal", "max_iter": "max_iter", "time_limit": "time_lim
 #: took 232 iterations in all, 1 took 298, 10 took 389, 0.01 266, 0.4 243
 #: (python /tmp floor sweep, 2026-12-13)
 LIFT_FLOOR = 0.1
-#: relative residual of the Newton equations at which refinement stops (1e-13 to 1e-5 gave
-#: the same iterations and objectives on 16 shipped-packing cases; 1e-9 is 15 % faster than 1e-13)
-REFINE_TOL = 1e-9
+#: relative residual of the Newton equations at which refinement stops (relative to the
+#: residuals the step removes): on 34 shipped-packing cases (exact and noisy, methods 2
+#: and 3, lambda 0.01-100, 6 packings) 1e-6 and 1e-9 took the same iterations, objectives
+#: equal to 7e-15 and forces to 3e-10 of the mean, 1e-6 in 8 % less time (14 % at 19,683
+#: lattice particles, where a single-precision factor needs more refinement)
+REFINE_TOL = 1e-6
 #: most refinement steps per Newton solve (25 with a single-precision factor: no faster)
 REFINE_STEPS = 5
+#: relative residual and most steps of the conjugate gradients on the normal equations
+#: preconditioned by a single-precision factor
+CG_TOL = 1e-6
+CG_STEPS = 30
+#: double precision from the next iteration when an iteration's CG steps cost more than
+#: a double factorisation would add: at 175,000 unknowns one CG step (a solve with the
+#: factor, a product with G'W^-2G) took 52 ms, as long as 28 factorisation flops per
+#: nonzero of the factor, and a double factorisation 0.75 times longer than a single
+#: one (4.97 s against 2.84 s)
+CG_STEP_COST = 28 / 0.75
+#: a repeated corrector is tried when the combined step is shorter than this: on 18
+#: noisy shipped-packing cases (6 packings, noise 0.1-3) it cut the iterations from 226
+#: to 180 and the time by 9 %; tried at every step, 178 iterations, but on 16 cases with
+#: exact and noisy stresses (methods 2 and 3, lambda 0.01-100) 203 iterations against
+#: 199, one exact case taking 17 instead of 11; at 19,683 lattice particles 15 -> 11
+CORRECTOR_BELOW = 0.95
 #: problems with at least this many unknowns factor on every core by default
 THREADED_UNKNOWNS = 20_000
 
@@ -296,7 +318,10 @@ class _Operators:
         diag = np.arange(n)
         keys = [P1.row.astype(np.int64) * n + P1.col, P2.row.astype(np.int64) * n + P2.col,
                 b_rows.astype(np.int64) * n + b_cols, diag.astype(np.int64) * (n + 1)]
-        allkeys = np.unique(np.concatenate(keys))
+        allkeys = np.sort(np.concatenate(keys))
+        # duplicates dropped by hand: np.unique (NumPy 2.4, hash-based) took 2.8 s here at
+        # 175,000 unknowns, sort and compare 0.3 s
+        allkeys = allkeys[np.concatenate([[True], allkeys[1:] != allkeys[:-1]])]
         rows, cols = allkeys // n, allkeys % n
         self.pattern = sp.csr_matrix((np.ones(len(allkeys)), (rows, cols)), shape=(n, n))
         self.pattern.sort_indices()
@@ -316,6 +341,7 @@ class _Newton:
     def __init__(self, ops: _Operators, factor: PardisoCholesky, W: _Scaling, reg: float):
         self.ops, self.W, lay = ops, W, ops.lay
         self.residual = 0.0  # relative residual of the last solve's Newton equations
+        self.cg_steps = 0    # conjugate-gradient steps taken
         n = ops.n
         (b1, b2), small = W.big, W.small
         e1, e2 = 1.0 / b1.eta[0] ** 2, 1.0 / b2.eta[0] ** 2
@@ -353,17 +379,43 @@ class _Newton:
         ops, lay = self.ops, self.ops.lay
         return ops.GT(self.W.apply2(lay, ops.G(dz), True))
 
+    def approx(self, r: np.ndarray) -> np.ndarray:
+        """The factored (regularised) normal equations solved for ``r``, the rank-4 term by
+        Sherman-Morrison-Woodbury."""
+        y = self._sparse_solve(r)
+        return y - self.Q @ (self.cap @ (self.U.T @ y))
+
     def solve_normal(self, r: np.ndarray, refine: int = 3) -> np.ndarray:
-        def approx(rhs):
-            y = self._sparse_solve(rhs)
-            return y - self.Q @ (self.cap @ (self.U.T @ y))
-        dz = approx(r)
+        """The normal equations solved for ``r``, refined ``refine`` times."""
+        dz = self.approx(r)
         scale = max(float(np.abs(r).max()), 1e-300)
         for _ in range(refine):
             res = r - self.matvec(dz)
             if float(np.abs(res).max()) <= 1e-14 * scale:
                 break
-            dz += approx(res)
+            dz += self.approx(res)
+        return dz
+
+    def cg_normal(self, r: np.ndarray) -> np.ndarray:
+        """The normal equations solved for ``r`` by conjugate gradients preconditioned with
+        the factor, to CG_TOL relative: with a single-precision factor, plain refinement
+        stops converging near the optimum (its rate is |I - M_single^-1 M|), CG does not."""
+        dz = self.approx(r)
+        res = r - self.matvec(dz)
+        stop = CG_TOL * float(np.linalg.norm(r))
+        z = self.approx(res)
+        p, rz = z, float(res @ z)
+        for _ in range(CG_STEPS):
+            if float(np.linalg.norm(res)) <= stop or rz <= 0.0:
+                break
+            self.cg_steps += 1
+            Ap = self.matvec(p)
+            a = rz / float(p @ Ap)
+            dz += a * p
+            res -= a * Ap
+            z = self.approx(res)
+            rz, rz_old = float(res @ z), rz
+            p = z + (rz / rz_old) * p
         return dz
 
     def solve(self, lam: np.ndarray, bx: np.ndarray, bz: np.ndarray, bs: np.ndarray):
@@ -374,23 +426,28 @@ class _Newton:
         ops = self.ops
         dz, ds, dy = self._solve_once(lam, bx, bz, bs)
         scale = max(float(np.abs(bx).max()), float(np.abs(bz).max()), 1e-300)
+        cg, previous = False, np.inf
         for _ in range(REFINE_STEPS + 1):
             r1 = bx - ops.GT(dy)
             r2 = bz - ops.G(dz) - ds
             self.residual = max(float(np.abs(r1).max()), float(np.abs(r2).max())) / scale
             if self.residual <= REFINE_TOL:
                 break
-            cz, cs, cy = self._solve_once(lam, r1, r2, np.zeros_like(bs))
+            # a single-precision factor whose refinement gains less than a digit a step:
+            # conjugate gradients inside
+            cg = cg or (self.factor.single and self.residual > 0.1 * previous)
+            previous = self.residual
+            cz, cs, cy = self._solve_once(lam, r1, r2, np.zeros_like(bs), cg)
             dz, ds, dy = dz + cz, ds + cs, dy + cy
         return dz, ds, dy
 
-    def _solve_once(self, lam, bx, bz, bs):
+    def _solve_once(self, lam, bx, bz, bs, cg=False):
         ops, lay, W = self.ops, self.ops.lay, self.W
         t = lay.div(lam, bs)                       # W dy + W^-1 ds = t
         Wt = W.apply(lay, t)
         bz2 = bz - Wt                              # G dz - W^2 dy = bz2
         rhs = bx + ops.GT(W.apply2(lay, bz2, True))
-        dz = self.solve_normal(rhs, refine=0)
+        dz = self.cg_normal(rhs) if cg else self.approx(rhs)
         dy = W.apply2(lay, ops.G(dz) - bz2, True)
         ds = Wt - W.apply2(lay, dy)
         return dz, ds, dy
@@ -434,17 +491,19 @@ def solve(
     regularization: float = 1e-16,
     threads: int | None = None,
     precision: str | None = None,
+    correctors: int = 1,
     verbose: bool = False,
 ) -> Solution:
     """Solve the literal Eq. 12 (see the module docstring). ``tol``: relative duality gap
     and feasibility (Clarabel's criteria); ``threads``: Pardiso's threads (None: one below
     THREADED_UNKNOWNS unknowns, where a second thread was measured to cost more than it
     gives, else all cores; 0: all cores); ``precision`` "mixed": factor in single
-    precision, refined in double, until the refinement no longer reaches REFINE_TOL,
-    then in double; "double" throughout; None: "mixed" from THREADED_UNKNOWNS unknowns
-    (measured 1.3x faster at 175,000 unknowns, same objective to 1e-13), else "double".
-    ValueError for a problem form this back-end
-    does not solve."""
+    precision, refined in double (by conjugate gradients once plain refinement stalls),
+    until the refinement no longer reaches REFINE_TOL or costs more than a double
+    factorisation, then in double; "double" throughout; None: "mixed" from
+    THREADED_UNKNOWNS unknowns, else "double"; ``correctors``: most repeated correctors
+    per iteration (tried when the step is shorter than CORRECTOR_BELOW). ValueError
+    for a problem form this back-end does not solve."""
     why = supports(problem)
     if why:
         raise ValueError(f"the ipm back-end does not solve {why}; use clarabel")
@@ -462,6 +521,7 @@ def solve(
     lay, c, h = ops.lay, ops.c, ops.h
     status, it = "max_iter", 0
     z, s, y = _initial_point(ops, factor)
+    double_next = False
     pres = dres = np.inf
     alpha = sigma = 0.0
     try:
@@ -488,13 +548,21 @@ def solve(
             lam = W.apply(lay, y)
             mu = gap / lay.degree
             lam2 = lay.prod(lam, lam)
-            newton = _Newton(ops, factor, W, regularization)
-            # predictor (affine scaling)
-            dz_a, ds_a, dy_a = newton.solve(lam, -rx, -rz, -lam2)
-            if factor.single and newton.residual > REFINE_TOL:
-                # single precision no longer refines to REFINE_TOL: double from now on
-                factor = PardisoCholesky(ops.pattern, threads=threads)
-                switched_at = it
+            if factor.single and double_next:
+                factor, switched_at = PardisoCholesky(ops.pattern, threads=threads), it
+            newton = None
+            if factor.single:
+                try:
+                    newton = _Newton(ops, factor, W, regularization)
+                    # predictor (affine scaling)
+                    dz_a, ds_a, dy_a = newton.solve(lam, -rx, -rz, -lam2)
+                    if newton.residual > REFINE_TOL:
+                        newton = None  # single precision no longer refines to REFINE_TOL
+                except PardisoError as err:  # rounding made the matrix indefinite
+                    log.debug("ipm: single precision at iteration %d: %s", it, err)
+                if newton is None:  # double from now on
+                    factor, switched_at = PardisoCholesky(ops.pattern, threads=threads), it
+            if newton is None:
                 newton = _Newton(ops, factor, W, regularization)
                 dz_a, ds_a, dy_a = newton.solve(lam, -rx, -rz, -lam2)
             alpha_a = min(1.0, lay.step(s, ds_a), lay.step(y, dy_a))
@@ -504,7 +572,22 @@ def solve(
             cross = lay.prod(W.apply(lay, ds_a, True), W.apply(lay, dy_a))
             bs = -lam2 - cross + sigma * mu * lay.e
             dz, ds, dy = newton.solve(lam, -(1 - sigma) * rx, -(1 - sigma) * rz, bs)
-            alpha = min(1.0, step_fraction * min(lay.step(s, ds), lay.step(y, dy)))
+            step = min(lay.step(s, ds), lay.step(y, dy))
+            for _ in range(correctors if step < CORRECTOR_BELOW else 0):
+                # repeated corrector (Carpenter, Lustig, Mulvey and Shanno 1993): the
+                # second-order term of the last direction, kept while the step grows
+                cross = lay.prod(W.apply(lay, ds, True), W.apply(lay, dy))
+                bs = -lam2 - cross + sigma * mu * lay.e
+                d = newton.solve(lam, -(1 - sigma) * rx, -(1 - sigma) * rz, bs)
+                longer = min(lay.step(s, d[1]), lay.step(y, d[2]))
+                if not longer > step:
+                    break
+                (dz, ds, dy), step = d, longer
+            alpha = min(1.0, step_fraction * step)
+            if verbose:
+                print(f"    Newton residual {newton.residual:.1e}, {newton.cg_steps} CG steps")
+            # the refinement now costs more than double precision would: double next time
+            double_next = newton.cg_steps * CG_STEP_COST * factor.factor_nnz > 1e6 * factor.factor_mflop
             if not alpha > 1e-10:
                 status = "numerical_error"
                 break
