@@ -173,3 +173,21 @@ def test_conjugate_gradients_refine_what_a_single_precision_factor_cannot(packin
     double, _ = _ill_conditioned_newton(pb, single=False)
     assert np.allclose(newton.cg_normal(r), double.solve_normal(r), rtol=0, atol=1e-4 * np.abs(
         double.solve_normal(r)).max())
+
+
+def test_a_sweep_reuses_the_structure_and_reaches_the_cold_optimum(packing):
+    exact = packing[0]
+    a, b = (build_problem(add_stress_noise(exact, 1.0, np.random.default_rng(k))) for k in (1, 2))
+    ipm_.forget_reusable()
+    cold = solve(b, "ipm", reuse=False)
+    assert not ipm_._REUSABLE
+    solve(a, "ipm")
+    ((ops, factor),) = ipm_._REUSABLE.values()
+    warm = solve(b, "ipm")  # same matrices, other stresses: operators and analysis reused
+    ((ops_after, factor_after),) = ipm_._REUSABLE.values()
+    assert factor_after is factor and ops_after.A1 is ops.A1
+    np.testing.assert_array_equal(warm.forces_n, cold.forces_n)
+    solve(build_problem(packing[1], method=2), "ipm")  # other matrices: built anew
+    ((_, factor_other),) = ipm_._REUSABLE.values()
+    assert factor_other is not factor
+    ipm_.forget_reusable()

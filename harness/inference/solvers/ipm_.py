@@ -28,7 +28,9 @@ ValueError: use Clarabel for them (the "auto" back-end does).
 
 from __future__ import annotations
 
+import copy
 import functools
+import hashlib
 import importlib.metadata
 import logging
 import time
@@ -270,8 +272,7 @@ class _Operators:
     """G, G' and the pattern of the normal equations of one Problem (z = (x, t1, t2))."""
 
     def __init__(self, problem: Problem):
-        self.n = n = problem.n_unknowns
-        self.lam = float(problem.lam)
+        self.n = problem.n_unknowns
         self.A1, self.A2 = problem.A_eq.tocsr(), problem.A_st.tocsr()
         self.A1T, self.A2T = self.A1.T.tocsr(), self.A2.T.tocsr()
         fr = problem.frictional
@@ -281,11 +282,22 @@ class _Operators:
         self.mu = np.asarray(problem.mu[fr], float)
         self.dmu = np.stack([self.mu, np.ones_like(self.mu), np.ones_like(self.mu)], 1).ravel()
         self.lay = _Layout(self.A1.shape[0], self.A2.shape[0], len(self.nn_cols), len(self.mu))
-        self.c = np.zeros(n + 2)
-        self.c[n], self.c[n + 1] = self.lam, 1.0
+        self._pattern()
+        self._set_data(problem)
+
+    def _set_data(self, problem: Problem) -> None:
+        self.lam = float(problem.lam)
+        self.c = np.zeros(self.n + 2)
+        self.c[self.n], self.c[self.n + 1] = self.lam, 1.0
         self.h = np.zeros(self.lay.size)
         self.h[self.lay.k2.start + 1:self.lay.k2.stop] = -problem.b
-        self._pattern()
+
+    def for_problem(self, problem: Problem) -> "_Operators":
+        """These operators (shared) with the weight lambda and the stresses b of
+        ``problem``, which has the same matrices."""
+        ops = copy.copy(self)
+        ops._set_data(problem)
+        return ops
 
     def G(self, z: np.ndarray) -> np.ndarray:
         x, lay = z[: self.n], self.lay
@@ -469,18 +481,45 @@ def _initial_point(ops: _Operators, factor: PardisoCholesky):
     return z, s, y
 
 
-def _one_blas_thread(fn):
-    """Run ``fn`` with NumPy's BLAS on one thread: its products here are small, and on two
-    threads OpenBLAS spent 2.4 times the CPU time of one (0.68 s against 1.65 s on the
-    591-sphere problem, measured beside a two-worker job)."""
+#: the operators and factor of the last problem solved, keyed by (fingerprint of its
+#: matrices, threads, precision); taken out while in use
+_REUSABLE: dict[tuple, tuple[_Operators, PardisoCholesky]] = {}
+
+
+def _fingerprint(problem: Problem) -> str:
+    """Hash of what the operators and the factor's pattern depend on: the two matrices,
+    the unknowns' layout and the friction coefficients (not lambda, not the stresses)."""
+    h = hashlib.blake2b(digest_size=16)
+    for A in (problem.A_eq, problem.A_st):
+        A = sp.csr_matrix(A)
+        h.update(repr(A.shape).encode())
+        for part in (A.indptr, A.indices, A.data):
+            h.update(np.ascontiguousarray(part).tobytes())
+    for part in (problem.first_unknown, problem.frictional, problem.mu):
+        h.update(np.ascontiguousarray(part).tobytes())
+    return h.hexdigest()
+
+
+def forget_reusable() -> None:
+    """Drop the kept operators and factor (timings of a cold solve)."""
+    _REUSABLE.clear()
+
+
+def _solver_environment(fn):
+    """Run ``fn`` with NumPy's BLAS on one thread (its products here are small, and on two
+    threads OpenBLAS spent 2.4 times the CPU time of one: 0.68 s against 1.65 s on the
+    591-sphere problem, measured beside a two-worker job) and without NumPy's warnings
+    for invalid values: an iterate that leaves its cones ends as a "numerical_error"
+    status, which the caller reports and falls back from."""
     @functools.wraps(fn)
     def wrapper(problem: Problem, **options) -> Solution:
-        with threadpool_limits(limits=1, user_api="blas"):
+        with threadpool_limits(limits=1, user_api="blas"), np.errstate(invalid="ignore", divide="ignore",
+                                                                       over="ignore"):
             return fn(problem, **options)
     return wrapper
 
 
-@_one_blas_thread
+@_solver_environment
 def solve(
     problem: Problem,
     *,
@@ -492,6 +531,7 @@ def solve(
     threads: int | None = None,
     precision: str | None = None,
     correctors: int = 1,
+    reuse: bool = True,
     verbose: bool = False,
 ) -> Solution:
     """Solve the literal Eq. 12 (see the module docstring). ``tol``: relative duality gap
@@ -502,20 +542,27 @@ def solve(
     until the refinement no longer reaches REFINE_TOL or costs more than a double
     factorisation, then in double; "double" throughout; None: "mixed" from
     THREADED_UNKNOWNS unknowns, else "double"; ``correctors``: most repeated correctors
-    per iteration (tried when the step is shorter than CORRECTOR_BELOW). ValueError
-    for a problem form this back-end does not solve."""
+    per iteration (tried when the step is shorter than CORRECTOR_BELOW); ``reuse``: below
+    THREADED_UNKNOWNS unknowns, keep the operators and the symbolic factorisation for
+    the next solve of a problem with the same matrices (a sweep's noise draws: only
+    lambda and the stresses differ). ValueError for a problem form this back-end does
+    not solve."""
     why = supports(problem)
     if why:
         raise ValueError(f"the ipm back-end does not solve {why}; use clarabel")
-    t0 = time.perf_counter()
-    ops = _Operators(problem)
-    if threads is None:
-        threads = 1 if ops.n < THREADED_UNKNOWNS else 0
-    if precision is None:
-        precision = "double" if ops.n < THREADED_UNKNOWNS else "mixed"
-    if precision not in ("double", "mixed"):
+    if precision not in (None, "double", "mixed"):
         raise ValueError(f"precision must be 'double' or 'mixed', not {precision!r}")
-    factor = PardisoCholesky(ops.pattern, threads=threads, single=precision == "mixed")
+    t0 = time.perf_counter()
+    small = problem.n_unknowns < THREADED_UNKNOWNS
+    threads = (1 if small else 0) if threads is None else threads
+    precision = precision or ("double" if small else "mixed")
+    key = (_fingerprint(problem), threads, precision) if reuse and small else None
+    ops, factor = _REUSABLE.pop(key, (None, None))
+    if ops is None:
+        ops = _Operators(problem)
+        factor = PardisoCholesky(ops.pattern, threads=threads, single=precision == "mixed")
+    else:
+        ops = ops.for_problem(problem)
     switched_at = None
     t1 = time.perf_counter()
     lay, c, h = ops.lay, ops.c, ops.h
@@ -596,6 +643,9 @@ def solve(
         log.debug("ipm: %s", err)
         status = "numerical_error"
     t2 = time.perf_counter()
+    if key is not None and factor.single == (precision == "mixed"):
+        _REUSABLE.clear()  # one problem's structure kept: its factor's memory stays allocated
+        _REUSABLE[key] = (ops, factor)
     x = z[: ops.n] if np.all(np.isfinite(z)) else None
     log.debug("ipm: %s in %d iterations, %.3f s", status, it, t2 - t1)
     return Solution.from_unknowns(
