@@ -79,8 +79,9 @@ CG_STEP_COST = 28 / 0.75
 #: exact and noisy stresses (methods 2 and 3, lambda 0.01-100) 203 iterations against
 #: 199, one exact case taking 17 instead of 11; at 19,683 lattice particles 15 -> 11
 CORRECTOR_BELOW = 0.95
-#: problems with at least this many unknowns factor on every core by default
-THREADED_UNKNOWNS = 20_000
+#: problems with at least this many unknowns factor in single precision by default and
+#: keep nothing for the next solve
+LARGE_UNKNOWNS = 20_000
 
 
 def supports(problem: Problem) -> str:
@@ -535,15 +536,16 @@ def solve(
     verbose: bool = False,
 ) -> Solution:
     """Solve the literal Eq. 12 (see the module docstring). ``tol``: relative duality gap
-    and feasibility (Clarabel's criteria); ``threads``: Pardiso's threads (None: one below
-    THREADED_UNKNOWNS unknowns, where a second thread was measured to cost more than it
-    gives, else all cores; 0: all cores); ``precision`` "mixed": factor in single
+    and feasibility (Clarabel's criteria); ``threads``: Pardiso's threads (None or 0: MKL's
+    default, every core, or MKL_NUM_THREADS, which a sweep's process pool sets to 1 per
+    worker; measured on the idle machine, 2 threads took 0.31 s on the 591-sphere
+    problem against 0.37 s for 1); ``precision`` "mixed": factor in single
     precision, refined in double (by conjugate gradients once plain refinement stalls),
     until the refinement no longer reaches REFINE_TOL or costs more than a double
     factorisation, then in double; "double" throughout; None: "mixed" from
-    THREADED_UNKNOWNS unknowns, else "double"; ``correctors``: most repeated correctors
+    LARGE_UNKNOWNS unknowns, else "double"; ``correctors``: most repeated correctors
     per iteration (tried when the step is shorter than CORRECTOR_BELOW); ``reuse``: below
-    THREADED_UNKNOWNS unknowns, keep the operators and the symbolic factorisation for
+    LARGE_UNKNOWNS unknowns, keep the operators and the symbolic factorisation for
     the next solve of a problem with the same matrices (a sweep's noise draws: only
     lambda and the stresses differ). ValueError for a problem form this back-end does
     not solve."""
@@ -553,8 +555,8 @@ def solve(
     if precision not in (None, "double", "mixed"):
         raise ValueError(f"precision must be 'double' or 'mixed', not {precision!r}")
     t0 = time.perf_counter()
-    small = problem.n_unknowns < THREADED_UNKNOWNS
-    threads = (1 if small else 0) if threads is None else threads
+    small = problem.n_unknowns < LARGE_UNKNOWNS
+    threads = threads or 0
     precision = precision or ("double" if small else "mixed")
     key = (_fingerprint(problem), threads, precision) if reuse and small else None
     ops, factor = _REUSABLE.pop(key, (None, None))
