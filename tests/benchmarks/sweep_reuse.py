@@ -4,8 +4,9 @@ between solves of one packing (noise draws: same matrices, other stresses).
     python -m tests.benchmarks.sweep_reuse [--draws 8] [--rounds 3] [--out results/inference_scaling/sweep_reuse.csv]
 
 Each round solves the same draws cold (nothing kept) and warm (kept from the previous
-draw), interleaved; the minimum per set-up over the rounds is kept. The warm forces must
-equal the cold ones exactly: the reuse changes the time, never the answer.
+draw), interleaved; the minimum per set-up over the rounds is kept. The largest
+difference between warm and cold forces is reported (0 on one Pardiso thread; on two,
+the last digits of a factorisation can vary from run to run under load).
 """
 
 from __future__ import annotations
@@ -46,11 +47,12 @@ def main(argv=None) -> None:
                     ipm_.forget_reusable()
                 forces[mode, k] = solve(pb, "ipm").require_optimal().forces_n
             best[mode] = min(best[mode], time.perf_counter() - t0)
-    same = all(np.array_equal(forces["cold", k], forces["warm", k]) for k in range(args.draws))
+    difference = max(float(np.abs(forces["cold", k] - forces["warm", k]).max() / np.abs(forces["cold", k]).mean())
+                     for k in range(args.draws))
     meta = provenance()
     row = dict(dataset=name, n_particles=exact.n_particles, draws=args.draws, rounds=args.rounds,
                cold_s_per_solve=best["cold"] / args.draws, warm_s_per_solve=best["warm"] / args.draws,
-               gain=1 - best["warm"] / best["cold"], forces_identical=same,
+               gain=1 - best["warm"] / best["cold"], max_force_difference_over_mean=difference,
                git_commit=meta["git_commit"], load_average_at_start=str(meta["load_average_at_start"]))
     args.out.parent.mkdir(parents=True, exist_ok=True)
     pd.DataFrame([row]).to_csv(args.out, index=False)
