@@ -193,3 +193,17 @@ def test_a_sweep_reuses_the_structure_and_reaches_the_cold_optimum(packing):
     ((_, factor_other),) = ipm_._REUSABLE.values()
     assert factor_other is not factor
     ipm_.forget_reusable()
+
+
+def test_a_degenerate_exact_problem_is_solved_through_a_regularisation_retry(monkeypatch):
+    """Fig. 10's triaxial point at n_p = 0.8 (exact stresses: the optimum is 0, every cone at
+    its apex): rounding makes one late normal matrix indefinite; a larger diagonal shift,
+    refined away, lets the ipm finish (measured: numerical_error without the retry)."""
+    from harness.perturbations import apply_chain
+
+    exact = Dataset.load(PACKING.parent / "triaxial_E1GPa_P0.1MPa")
+    pb = build_problem(apply_chain(exact, [("missing_stresses", {"n_p": 0.8})], 2022, 3))
+    sol = solve(pb, "ipm", threads=1)
+    assert sol.status == "optimal" and sol.objective < 1e-12
+    monkeypatch.setattr(ipm_, "REGULARIZATION_BUMPS", (1.0,))
+    assert solve(pb, "ipm", threads=1).status == "numerical_error"

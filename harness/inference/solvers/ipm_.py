@@ -79,6 +79,9 @@ CG_STEP_COST = 28 / 0.75
 #: exact and noisy stresses (methods 2 and 3, lambda 0.01-100) 203 iterations against
 #: 199, one exact case taking 17 instead of 11; at 19,683 lattice particles 15 -> 11
 CORRECTOR_BELOW = 0.95
+#: factors of the regularisation tried in turn when a factorisation finds the matrix
+#: indefinite (with the default 1e-16: 1e-16, 1e-12, 1e-8 of the largest diagonal entry)
+REGULARIZATION_BUMPS = (1.0, 1e4, 1e8)
 #: problems with at least this many unknowns factor in single precision by default and
 #: keep nothing for the next solve
 LARGE_UNKNOWNS = 20_000
@@ -364,8 +367,19 @@ class _Newton:
         values = e1 * ops.p1 + e2 * ops.p2
         hv = np.concatenate([H[:, ops.iu, ops.ju].ravel(), 1.0 / W.w_nn ** 2])
         values[ops.blk_pos] += hv  # the contacts' blocks do not overlap
-        values[ops.diag_pos] += reg * max(1.0, float(values[ops.diag_pos].max(initial=1.0)))
-        factor.factor(values)
+        scale = max(1.0, float(values[ops.diag_pos].max(initial=1.0)))
+        for bump in REGULARIZATION_BUMPS:
+            # near a degenerate optimum (all cones at their apex) rounding can leave the
+            # matrix indefinite: a larger diagonal shift, which the refinement on the exact
+            # Newton equations takes out again
+            shifted = values.copy()
+            shifted[ops.diag_pos] += bump * reg * scale
+            try:
+                factor.factor(shifted)
+                break
+            except PardisoError:
+                if bump == REGULARIZATION_BUMPS[-1]:
+                    raise
         self.factor = factor
         self.dt = np.array([e1, e2])
         # rank-4 term U C U' from the two large cones
