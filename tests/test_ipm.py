@@ -195,15 +195,35 @@ def test_a_sweep_reuses_the_structure_and_reaches_the_cold_optimum(packing):
     ipm_.forget_reusable()
 
 
-def test_a_degenerate_exact_problem_is_solved_through_a_regularisation_retry(monkeypatch):
+def test_a_degenerate_exact_problem_is_solved(monkeypatch):
     """Fig. 10's triaxial point at n_p = 0.8 (exact stresses: the optimum is 0, every cone at
-    its apex): rounding makes one late normal matrix indefinite; a larger diagonal shift,
-    refined away, lets the ipm finish (measured: numerical_error without the retry)."""
+    its apex): rounding made one late normal matrix indefinite, and the ipm stopped at
+    numerical_error until a factorisation that fails was retried with a larger shift."""
     from harness.perturbations import apply_chain
 
     exact = Dataset.load(PACKING.parent / "triaxial_E1GPa_P0.1MPa")
     pb = build_problem(apply_chain(exact, [("missing_stresses", {"n_p": 0.8})], 2022, 3))
     sol = solve(pb, "ipm", threads=1)
     assert sol.status == "optimal" and sol.objective < 1e-12
-    monkeypatch.setattr(ipm_, "REGULARIZATION_BUMPS", (1.0,))
-    assert solve(pb, "ipm", threads=1).status == "numerical_error"
+
+
+def test_an_indefinite_factorisation_is_retried_with_a_larger_shift(packing, monkeypatch):
+    pb = build_problem(packing[1])
+    newton, _ = _ill_conditioned_newton(pb, single=False)
+    ops, W, factor = newton.ops, newton.W, newton.factor
+    diagonals = []
+    real = type(factor).factor
+
+    def failing_first(self, values):
+        diagonals.append(float(values[ops.diag_pos].max()))
+        if len(diagonals) == 1:
+            raise ipm_.PardisoError("Pardiso phase 22 returned error -4")
+        real(self, values)
+    monkeypatch.setattr(type(factor), "factor", failing_first)
+    ipm_._Newton(ops, factor, W, 1e-6)
+    assert len(diagonals) == 2 and diagonals[1] > diagonals[0]
+    def always_failing(self, values):
+        raise ipm_.PardisoError("Pardiso phase 22 returned error -4")
+    monkeypatch.setattr(type(factor), "factor", always_failing)
+    with pytest.raises(ipm_.PardisoError):  # every shift tried: the caller's status says so
+        ipm_._Newton(ops, factor, W, 1e-6)
