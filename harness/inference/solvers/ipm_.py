@@ -367,15 +367,15 @@ class _Newton:
         values = e1 * ops.p1 + e2 * ops.p2
         hv = np.concatenate([H[:, ops.iu, ops.ju].ravel(), 1.0 / W.w_nn ** 2])
         values[ops.blk_pos] += hv  # the contacts' blocks do not overlap
-        scale = max(1.0, float(values[ops.diag_pos].max(initial=1.0)))
+        diagonal = values[ops.diag_pos]  # a copy (fancy index): only the diagonal is shifted
+        scale = max(1.0, float(diagonal.max(initial=1.0)))
         for bump in REGULARIZATION_BUMPS:
             # near a degenerate optimum (all cones at their apex) rounding can leave the
             # matrix indefinite: a larger diagonal shift, which the refinement on the exact
             # Newton equations takes out again
-            shifted = values.copy()
-            shifted[ops.diag_pos] += bump * reg * scale
+            values[ops.diag_pos] = diagonal + bump * reg * scale
             try:
-                factor.factor(shifted)
+                factor.factor(values)
                 break
             except PardisoError:
                 if bump == REGULARIZATION_BUMPS[-1]:
