@@ -357,7 +357,21 @@ def _references(o: Any) -> list[Any]:
         c = codes.pop()
         names.update(c.co_names)
         codes.extend(k for k in c.co_consts if isinstance(k, types.CodeType))
-    return [glob[n] for n in sorted(names) if n in glob and (inspect.isfunction(glob[n]) or inspect.isclass(glob[n]))]
+    refs, root = [], str(glob.get("__name__", "")).split(".")[0]
+    for n in sorted(names):
+        ref = glob.get(n)
+        if isinstance(ref, types.ModuleType):
+            # module.function of the same package: the module's attributes this code names
+            if ref.__name__.split(".")[0] == root:
+                refs += [getattr(ref, a) for a in sorted(names) if _is_code(getattr(ref, a, None))]
+        elif _is_code(ref):
+            refs.append(ref)
+    return refs
+
+
+def _is_code(o: Any) -> bool:
+    """A function or class, or a wrapper of a function (a numba dispatcher's __wrapped__)."""
+    return inspect.isclass(o) or (callable(o) and inspect.isfunction(inspect.unwrap(o)))
 
 
 # -- the kinds -----------------------------------------------------------------------------

@@ -254,3 +254,15 @@ def test_every_way_to_make_a_dataset_is_a_reader(tmp_path):
     (run / "config.json").unlink()
     with pytest.raises(UserError, match="no config.json"):
         read_dataset(run / "stage0")
+
+
+def test_code_hashes_follow_module_attributes_and_compiled_kernels():
+    """The ipm back-end calls its cone algebra as ``cones.scale(...)``, numba-compiled
+    functions of another module: their sources must be in the back-end's code hash, so
+    a change to them re-runs the points they solved."""
+    from harness.inference.solvers import ipm_
+    from harness.registry import _closure_sources
+
+    sources = "".join(_closure_sources(ipm_.solve))
+    assert "def scale(starts" in sources and "def nt_scaling(" in sources
+    assert "def factor(self, values" in sources  # a class reached by name, as before
