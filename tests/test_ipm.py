@@ -13,7 +13,7 @@ from hypothesis import strategies as st
 from harness.dataset import Dataset
 from harness.inference import InferenceSettings, build_problem, infer, solve
 from harness.inference.attempts import solve_with_fallback
-from harness.inference.solvers import auto, ipm_
+from harness.inference.solvers import auto, cones, ipm_
 from harness.perturbations import add_stress_noise
 
 pytestmark = pytest.mark.skipif(not auto.mkl_available(), reason="MKL (pip install mkl) is not installed")
@@ -31,53 +31,99 @@ def _interior(draw, d: int) -> np.ndarray:
 
 
 @st.composite
-def cone_pairs(draw):
-    d = draw(st.integers(2, 6))
-    return _interior(draw, d), _interior(draw, d)
+def cone_sizes(draw):
+    """Cone starts of a product of 1 to 4 cones of sizes 1 (half-lines) to 6."""
+    sizes = draw(st.lists(st.integers(1, 6), min_size=1, max_size=4))
+    return np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
+
+
+@st.composite
+def interior_points(draw, count: int):
+    """(starts, count points inside every cone)."""
+    starts = draw(cone_sizes())
+    return starts, [np.concatenate([_interior(draw, int(b - a)) for a, b in zip(starts[:-1], starts[1:])])
+                    for _ in range(count)]
 
 
 @st.composite
 def point_and_vector(draw):
-    """(1, d) interior point of a cone and a (1, d) vector of the same size."""
-    d = draw(st.integers(2, 6))
-    vec = np.array(draw(st.lists(ENTRY, min_size=d, max_size=d)))
-    return _interior(draw, d)[None, :], vec[None, :]
+    """(starts, a point inside every cone, a vector of the same size)."""
+    starts, (x,) = draw(interior_points(1))
+    return starts, x, np.array(draw(st.lists(ENTRY, min_size=len(x), max_size=len(x))))
+
+
+def _close(a, b, rel=1e-8):
+    return np.allclose(a, b, rtol=rel, atol=rel * max(1.0, float(np.abs(b).max())))
 
 
 @settings(max_examples=200, deadline=None)
-@given(cone_pairs())
-def test_nesterov_todd_scaling_maps_both_points_to_the_same_lambda(pair):
-    s, y = (v[None, :] for v in pair)
-    W = ipm_._SocScaling.of(s, y)
-    lam_from_y, lam_from_s = W.apply(y), W.apply(s, inverse=True)
-    scale = max(1.0, float(np.abs(lam_from_y).max()))
-    assert np.allclose(lam_from_y, lam_from_s, atol=1e-8 * scale, rtol=1e-8)
-    assert np.allclose(W.apply(W.apply(y, True)), y, rtol=1e-9, atol=1e-9 * np.abs(y).max())
+@given(interior_points(2))
+def test_nesterov_todd_scaling_maps_both_points_to_the_same_lambda(case):
+    starts, (s, y) = case
+    eta, v = cones.nt_scaling(starts, s, y)
+    W = lambda x, p: cones.scale(starts, eta, v, x, p)  # noqa: E731
+    assert _close(W(y, 1), W(s, -1))
+    assert _close(W(W(y, -1), 1), y, 1e-9)
     # the squared scaling in one pass equals two applications
-    assert np.allclose(W.apply2(y), W.apply(W.apply(y)), rtol=1e-8, atol=1e-8 * np.abs(W.apply2(y)).max())
-    assert np.allclose(W.apply2(y, True), W.apply(W.apply(y, True), True), rtol=1e-8,
-                       atol=1e-8 * np.abs(W.apply2(y, True)).max())
+    assert _close(W(y, 2), W(W(y, 1), 1))
+    assert _close(W(y, -2), W(W(y, -1), -1))
+
+
+@settings(max_examples=200, deadline=None)
+@given(interior_points(2))
+def test_friction_blocks_are_the_inverse_squared_scaling(case):
+    starts, (s, y) = case
+    if len(s) < 3:
+        return
+    starts3 = np.arange(0, 3 * (len(s) // 3) + 1, 3)  # the same entries, cut into 3-cones
+    s, y = s[:starts3[-1]].copy(), y[:starts3[-1]].copy()
+    cones.lift(starts3, s, 1e-3)
+    cones.lift(starts3, y, 1e-3)
+    eta, v = cones.nt_scaling(starts3, s, y)
+    d = np.tile([0.3, 1.0, 1.0], len(eta))
+    upper = cones.inverse_square_upper3(eta, v, d).reshape(-1, 6)
+    for k in range(len(eta)):
+        M = np.column_stack([cones.scale(starts3, eta, v, np.eye(len(s))[:, 3 * k + j], -2)[3 * k:3 * k + 3]
+                             for j in range(3)])
+        M = d[:3, None] * M * d[None, :3]
+        assert _close(upper[k], M[np.triu_indices(3)])
 
 
 @settings(max_examples=200, deadline=None)
 @given(point_and_vector())
 def test_step_length_stops_on_the_boundary(case):
-    x, d = case
-    alpha = ipm_._soc_step(x, d)
+    starts, x, d = case
+    alpha = cones.max_step(starts, x, d)
+    scale = lambda p: max(1.0, float(np.abs(p).max()))  # noqa: E731
     if np.isinf(alpha):
-        assert ipm_._soc_min_eig(x + 10.0 * d)[0] >= -1e-9 * np.abs(x + 10 * d).max()
+        assert cones.min_eig(starts, x + 10.0 * d).min() >= -1e-9 * scale(x + 10 * d)
     else:
         edge = x + alpha * d
-        assert abs(ipm_._soc_min_eig(edge)[0]) <= 1e-7 * max(1.0, np.abs(edge).max())
-        assert ipm_._soc_min_eig(x + 0.99 * alpha * d)[0] > -1e-12
+        assert abs(cones.min_eig(starts, edge).min()) <= 1e-7 * scale(edge)
+        assert cones.min_eig(starts, x + 0.99 * alpha * d).min() > -1e-12 * scale(edge)
 
 
 @settings(max_examples=100, deadline=None)
 @given(point_and_vector())
 def test_jordan_division_inverts_the_product(case):
-    lam, rhs = case
-    x = ipm_._soc_div(lam, rhs)
-    assert np.allclose(ipm_._soc_prod(lam, x), rhs, atol=1e-7 * max(1.0, np.abs(x).max() * np.abs(lam).max()))
+    starts, lam, rhs = case
+    x = cones.div(starts, lam, rhs)
+    assert np.allclose(cones.prod(starts, lam, x), rhs, atol=1e-7 * max(1.0, np.abs(x).max() * np.abs(lam).max()))
+    e = cones.identity(starts, len(lam))
+    assert np.array_equal(cones.prod(starts, e, rhs), rhs)
+
+
+def test_mkl_sparse_products_equal_scipys():
+    import scipy.sparse as sp
+    from harness.inference.solvers.mkl import SparseProduct
+
+    rng = np.random.default_rng(5)
+    A = sp.random(300, 200, density=0.05, format="csr", random_state=rng)
+    x = rng.standard_normal(200)
+    for threads in (1, 2):
+        assert np.array_equal(SparseProduct(A, threads) @ x, A @ x)  # rows summed in order
+    with pytest.raises(ValueError, match="takes a vector of 200"):
+        SparseProduct(A) @ rng.standard_normal(300)
 
 
 @pytest.fixture(scope="module")
@@ -153,9 +199,7 @@ def _ill_conditioned_newton(pb, single: bool):
 
     def near_boundary() -> np.ndarray:
         v = rng.standard_normal(lay.size)
-        for part in lay.socs(v):
-            part[:, 0] = np.linalg.norm(part[:, 1:], axis=1) + 10.0 ** rng.uniform(-8, 0, len(part))
-        v[lay.nn] = 10.0 ** rng.uniform(-8, 0, lay.nn.stop - lay.nn.start)
+        v[lay.starts[:-1]] += 10.0 ** rng.uniform(-8, 0, lay.degree) - cones.min_eig(lay.starts, v)
         return v
     W = ipm_._Scaling.of(lay, near_boundary(), near_boundary())
     factor = ipm_.PardisoCholesky(ops.pattern, single=single)

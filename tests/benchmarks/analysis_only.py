@@ -19,7 +19,7 @@ import numpy as np
 
 from harness.inference import build_problem
 from harness.inference.solvers.ipm_ import _Operators
-from harness.inference.solvers.pardiso import PardisoCholesky
+from harness.inference.solvers.mkl import PardisoCholesky
 from harness.perturbations import add_stress_noise
 
 from ..synthetic import lattice_packing

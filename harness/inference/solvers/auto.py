@@ -17,7 +17,7 @@ from ..solution import Solution
 from .clarabel_ import solve as clarabel_solve
 from .ipm_ import solve as ipm_solve
 from .ipm_ import supports as ipm_supports
-from .pardiso import mkl_available
+from .mkl import mkl_available
 
 #: keywords every back-end takes
 COMMON_OPTIONS = ("tol", "max_iter", "time_limit", "verbose")

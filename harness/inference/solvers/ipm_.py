@@ -18,7 +18,8 @@ pattern, so its ordering and symbolic factorisation are done once; each iteratio
 numeric Cholesky factorisation (MKL Pardiso) and the rank-4 term by Sherman-Morrison-
 Woodbury, with iterative refinement on the exact Newton equations. Large problems factor
 in single precision, refined in double (by conjugate gradients preconditioned with the
-factor once plain refinement stalls), and switch to double when that stops paying. A
+factor once plain refinement stalls), and switch to double when that stops paying. The
+cone algebra is compiled (cones.py, numba) and the products with G are MKL's. A
 general conic solver (Clarabel) factors instead the KKT system, which keeps the 12 rows
 per particle of the two large cones beside the ~7 unknowns per particle.
 
@@ -42,7 +43,8 @@ from threadpoolctl import ThreadpoolController
 
 from ..problem import Problem
 from ..solution import Solution
-from .pardiso import PardisoCholesky, PardisoError
+from . import cones
+from .mkl import PardisoCholesky, PardisoError, SparseProduct
 
 log = logging.getLogger(__name__)
 
@@ -98,105 +100,9 @@ def supports(problem: Problem) -> str:
     return ""
 
 
-# --- second-order cone algebra on (p, d) arrays, one cone per row ------------------------------
-
-def _norm1(X: np.ndarray) -> np.ndarray:
-    return np.sqrt(np.einsum("ij,ij->i", X[:, 1:], X[:, 1:]))
-
-
-def _soc_det(X: np.ndarray) -> np.ndarray:
-    n1 = _norm1(X)
-    return (X[:, 0] - n1) * (X[:, 0] + n1)
-
-
-def _soc_prod(U: np.ndarray, V: np.ndarray) -> np.ndarray:
-    out = U[:, :1] * V + V[:, :1] * U
-    out[:, 0] = np.einsum("ij,ij->i", U, V)
-    return out
-
-
-def _soc_div(L: np.ndarray, B: np.ndarray) -> np.ndarray:
-    """X with L o X = B."""
-    x0 = (L[:, 0] * B[:, 0] - np.einsum("ij,ij->i", L[:, 1:], B[:, 1:])) / _soc_det(L)
-    out = np.empty_like(B)
-    out[:, 0] = x0
-    out[:, 1:] = (B[:, 1:] - x0[:, None] * L[:, 1:]) / L[:, :1]
-    return out
-
-
-def _soc_step(X: np.ndarray, D: np.ndarray) -> float:
-    """Largest alpha with X + alpha D in the cones (X interior); inf if unbounded."""
-    a = D[:, 0] ** 2 - np.einsum("ij,ij->i", D[:, 1:], D[:, 1:])
-    b = X[:, 0] * D[:, 0] - np.einsum("ij,ij->i", X[:, 1:], D[:, 1:])
-    c = _soc_det(X)
-    hits = (a < 0) | (D[:, 0] < 0)
-    if not hits.any():
-        return np.inf
-    a, b, c = a[hits], b[hits], c[hits]
-    alpha = c / (-b + np.sqrt(np.maximum(b * b - a * c, 0.0)))
-    alpha = alpha[np.isfinite(alpha) & (alpha > 0)]
-    return float(alpha.min()) if len(alpha) else 0.0
-
-
-def _soc_min_eig(X: np.ndarray) -> np.ndarray:
-    return X[:, 0] - _norm1(X)
-
-
-@dataclass
-class _SocScaling:
-    """Nesterov-Todd scaling W = eta (2 v v' - J) of a set of cones (v' J v = 1)."""
-
-    eta: np.ndarray  # (p,)
-    v: np.ndarray    # (p, d)
-
-    @classmethod
-    def of(cls, S: np.ndarray, Y: np.ndarray) -> "_SocScaling":
-        ds, dy = _soc_det(S), _soc_det(Y)
-        sb, yb = S / np.sqrt(ds)[:, None], Y / np.sqrt(dy)[:, None]
-        gamma = np.sqrt(0.5 * (1.0 + np.einsum("ij,ij->i", sb, yb)))
-        w = sb.copy()
-        w[:, 1:] -= yb[:, 1:]
-        w[:, 0] += yb[:, 0]
-        w /= (2.0 * gamma)[:, None]               # w' J w = 1, (2ww' - J) yb = sb
-        v = w.copy()
-        v[:, 0] += 1.0
-        v /= np.sqrt(2.0 * (w[:, 0] + 1.0))[:, None]  # v = w^(1/2) in the Jordan algebra
-        return cls((ds / dy) ** 0.25, v)
-
-    def __post_init__(self) -> None:
-        self.u = self.v.copy()
-        self.u[:, 1:] *= -1.0                     # u = J v
-        self.vv = np.einsum("ij,ij->i", self.v, self.v)
-
-    def inverse_square_matrices(self) -> np.ndarray:
-        """(p, d, d) matrices W^-2 = (I + 4|u|^2 u u' - 2 u v' - 2 v u') / eta^2."""
-        u, v = self.u, self.v
-        M = (4.0 * self.vv[:, None, None] * u[:, :, None] * u[:, None, :]
-             - 2.0 * (u[:, :, None] * v[:, None, :] + v[:, :, None] * u[:, None, :]))
-        idx = np.arange(v.shape[1])
-        M[:, idx, idx] += 1.0
-        return M / (self.eta**2)[:, None, None]
-
-    def apply2(self, X: np.ndarray, inverse: bool = False) -> np.ndarray:
-        """W^2 X = eta^2 (X + 4|v|^2 v (v.X) - 2 v (u.X) - 2 u (v.X)), u = J v; W^-2 X
-        the same with u and v exchanged and 1 / eta^2. (Applying the 3x3 matrices to the
-        friction cones instead lost the accuracy of the last iterations: measured.)"""
-        v, u = (self.u, self.v) if inverse else (self.v, self.u)
-        vx, ux = np.einsum("ij,ij->i", v, X), np.einsum("ij,ij->i", u, X)
-        out = X + ((4.0 * self.vv * vx - 2.0 * ux)[:, None] * v - (2.0 * vx)[:, None] * u)
-        return out * ((1.0 / self.eta**2) if inverse else self.eta**2)[:, None]
-
-    def apply(self, X: np.ndarray, inverse: bool = False) -> np.ndarray:
-        """W X, or W^-1 X = (2 u u' - J) X / eta with u = J v."""
-        v = self.u if inverse else self.v
-        out = 2.0 * np.einsum("ij,ij->i", v, X)[:, None] * v
-        out[:, 0] -= X[:, 0]
-        out[:, 1:] += X[:, 1:]
-        return out * (1.0 / self.eta if inverse else self.eta)[:, None]
-
-
 class _Layout:
-    """Where each cone lives in s-space: two large cones, n0 half-lines, nf 3-cones."""
+    """Where each cone lives in s-space: two large cones, n0 half-lines (cones of size 1),
+    nf 3-cones; ``starts`` for the compiled cone algebra (harness.inference.solvers.cones)."""
 
     def __init__(self, m1: int, m2: int, n0: int, nf: int):
         self.k1 = slice(0, 1 + m1)
@@ -204,79 +110,67 @@ class _Layout:
         self.nn = slice(self.k2.stop, self.k2.stop + n0)
         self.soc = slice(self.nn.stop, self.nn.stop + 3 * nf)
         self.size = self.soc.stop
-        self.degree = 2 + n0 + nf
-        self.e = np.zeros(self.size)
-        self.e[[self.k1.start, self.k2.start]] = 1.0
-        self.e[self.nn] = 1.0
-        self.e[self.soc.start::3] = 1.0
-
-    def socs(self, v: np.ndarray):
-        """Views (1, d1), (1, d2), (nf, 3) of the second-order-cone parts of v."""
-        return v[self.k1][None, :], v[self.k2][None, :], v[self.soc].reshape(-1, 3)
+        self.starts = np.concatenate([[0, self.k2.start], np.arange(self.nn.start, self.nn.stop),
+                                      np.arange(self.soc.start, self.size + 1, 3)]).astype(np.int64)
+        self.degree = len(self.starts) - 1
+        self.e = cones.identity(self.starts, self.size)
+        #: cone numbers of the half-lines and of the 3-cones
+        self.nn_cones = slice(2, 2 + n0)
+        self.soc_cones = slice(2 + n0, self.degree)
 
     def prod(self, u: np.ndarray, v: np.ndarray) -> np.ndarray:
-        out = np.empty_like(u)
-        for a, b, o in zip(self.socs(u), self.socs(v), self.socs(out)):
-            o[:] = _soc_prod(a, b)
-        out[self.nn] = u[self.nn] * v[self.nn]
-        return out
+        return cones.prod(self.starts, u, v)
 
     def div(self, lam: np.ndarray, b: np.ndarray) -> np.ndarray:
-        out = np.empty_like(b)
-        for a, c, o in zip(self.socs(lam), self.socs(b), self.socs(out)):
-            o[:] = _soc_div(a, c)
-        out[self.nn] = b[self.nn] / lam[self.nn]
-        return out
+        return cones.div(self.starts, lam, b)
 
     def step(self, x: np.ndarray, d: np.ndarray) -> float:
-        alpha = min(_soc_step(a, b) for a, b in zip(self.socs(x), self.socs(d)))
-        neg = d[self.nn] < 0
-        if neg.any():
-            alpha = min(alpha, float(np.min(-x[self.nn][neg] / d[self.nn][neg])))
-        return alpha
+        return cones.max_step(self.starts, x, d)
 
     def lift(self, x: np.ndarray, floor: float = 1.0) -> None:
-        """Shift each cone's part of x along its axis until its smallest eigenvalue is at
-        least ``floor`` (in place)."""
-        for a in self.socs(x):
-            a[:, 0] += np.maximum(0.0, floor - _soc_min_eig(a))
-        x[self.nn] = np.maximum(x[self.nn], floor)
+        cones.lift(self.starts, x, floor)
 
 
 @dataclass
 class _Scaling:
-    big: tuple[_SocScaling, _SocScaling]
-    small: _SocScaling
-    w_nn: np.ndarray  # W = diag(w) on the half-lines
+    """Nesterov-Todd scaling W = eta (2 v v' - J) of every cone (v' J v = 1)."""
+
+    lay: _Layout
+    eta: np.ndarray  # one per cone
+    v: np.ndarray    # the size of s
 
     @classmethod
     def of(cls, lay: _Layout, s: np.ndarray, y: np.ndarray) -> "_Scaling":
-        (s1, s2, s3), (y1, y2, y3) = lay.socs(s), lay.socs(y)
-        return cls((_SocScaling.of(s1, y1), _SocScaling.of(s2, y2)), _SocScaling.of(s3, y3),
-                   np.sqrt(s[lay.nn] / y[lay.nn]))
+        return cls(lay, *cones.nt_scaling(lay.starts, s, y))
 
-    def apply(self, lay: _Layout, x: np.ndarray, inverse: bool = False) -> np.ndarray:
+    @classmethod
+    def identity(cls, lay: _Layout) -> "_Scaling":
+        return cls(lay, np.ones(lay.degree), lay.e.copy())
+
+    def apply(self, x: np.ndarray, inverse: bool = False) -> np.ndarray:
         """W x, or W^-1 x."""
-        return self._per_cone(lay, x, "apply", inverse, self.w_nn)
+        return cones.scale(self.lay.starts, self.eta, self.v, x, -1 if inverse else 1)
 
-    def apply2(self, lay: _Layout, x: np.ndarray, inverse: bool = False) -> np.ndarray:
+    def apply2(self, x: np.ndarray, inverse: bool = False) -> np.ndarray:
         """W^2 x, or W^-2 x."""
-        return self._per_cone(lay, x, "apply2", inverse, self.w_nn**2)
+        return cones.scale(self.lay.starts, self.eta, self.v, x, -2 if inverse else 2)
 
-    def _per_cone(self, lay: _Layout, x: np.ndarray, method: str, inverse: bool,
-                  nn_scale: np.ndarray) -> np.ndarray:
-        out = np.empty_like(x)
-        for sc, a, o in zip((*self.big, self.small), lay.socs(x), lay.socs(out)):
-            o[:] = getattr(sc, method)(a, inverse)
-        out[lay.nn] = x[lay.nn] / nn_scale if inverse else x[lay.nn] * nn_scale
-        return out
+    def friction_blocks(self, dmu: np.ndarray) -> np.ndarray:
+        """Upper triangles (6 entries each) of Dmu W^-2 Dmu of the 3-cones."""
+        lay = self.lay
+        return cones.inverse_square_upper3(self.eta[lay.soc_cones], self.v[lay.soc], dmu)
+
+    def large_cone(self, k: int) -> tuple[float, np.ndarray]:
+        """(eta, v) of large cone k (0: equilibrium, 1: stresses)."""
+        return float(self.eta[k]), self.v[(self.lay.k1, self.lay.k2)[k]]
 
 
 class _Operators:
-    """G, G' and the pattern of the normal equations of one Problem (z = (x, t1, t2))."""
+    """G, G' and the pattern of the normal equations of one Problem (z = (x, t1, t2));
+    products on ``threads`` MKL threads (0: MKL's default)."""
 
-    def __init__(self, problem: Problem):
-        self.n = problem.n_unknowns
+    def __init__(self, problem: Problem, threads: int = 0):
+        self.n = n = problem.n_unknowns
         self.A1, self.A2 = problem.A_eq.tocsr(), problem.A_st.tocsr()
         self.A1T, self.A2T = self.A1.T.tocsr(), self.A2.T.tocsr()
         fr = problem.frictional
@@ -286,6 +180,14 @@ class _Operators:
         self.mu = np.asarray(problem.mu[fr], float)
         self.dmu = np.stack([self.mu, np.ones_like(self.mu), np.ones_like(self.mu)], 1).ravel()
         self.lay = _Layout(self.A1.shape[0], self.A2.shape[0], len(self.nn_cols), len(self.mu))
+        # G z = -(t1, A1 x, t2, A2 x, x_n of the frictionless, Dmu x of the frictional)
+        def select(cols, weights):
+            return sp.csr_matrix((weights, (np.arange(len(cols)), cols)), shape=(len(cols), n + 2))
+        pad = sp.csr_matrix((self.A1.shape[0], 2)), sp.csr_matrix((self.A2.shape[0], 2))
+        Gm = -sp.vstack([select([n], [1.0]), sp.hstack([self.A1, pad[0]]), select([n + 1], [1.0]),
+                         sp.hstack([self.A2, pad[1]]), select(self.nn_cols, np.ones(len(self.nn_cols))),
+                         select(self.soc_cols, self.dmu)], format="csr")
+        self._G, self._GT = SparseProduct(Gm, threads), SparseProduct(Gm.T.tocsr(), threads)
         self._pattern()
         self._set_data(problem)
 
@@ -304,22 +206,10 @@ class _Operators:
         return ops
 
     def G(self, z: np.ndarray) -> np.ndarray:
-        x, lay = z[: self.n], self.lay
-        out = np.empty(lay.size)
-        out[lay.k1.start], out[lay.k1.start + 1:lay.k1.stop] = -z[self.n], -(self.A1 @ x)
-        out[lay.k2.start], out[lay.k2.start + 1:lay.k2.stop] = -z[self.n + 1], -(self.A2 @ x)
-        out[lay.nn] = -x[self.nn_cols]
-        out[lay.soc] = -self.dmu * x[self.soc_cols]
-        return out
+        return self._G @ z
 
     def GT(self, y: np.ndarray) -> np.ndarray:
-        lay = self.lay
-        out = np.zeros(self.n + 2)
-        out[: self.n] = -(self.A1T @ y[lay.k1.start + 1:lay.k1.stop]) - (self.A2T @ y[lay.k2.start + 1:lay.k2.stop])
-        out[self.nn_cols] -= y[lay.nn]  # one column per frictionless contact
-        out[self.soc_cols] -= self.dmu * y[lay.soc]
-        out[self.n], out[self.n + 1] = -y[lay.k1.start], -y[lay.k2.start]
-        return out
+        return self._GT @ y
 
     def _pattern(self) -> None:
         """Upper-triangle CSR pattern of A1'A1 + A2'A2 + the 3x3 blocks, and where each
@@ -348,7 +238,6 @@ class _Operators:
         np.add.at(self.p2, np.searchsorted(allkeys, keys[1]), P2.data)
         self.blk_pos = np.searchsorted(allkeys, keys[2])
         self.diag_pos = np.searchsorted(allkeys, keys[3])
-        self.iu, self.ju = iu, ju
 
 
 class _Newton:
@@ -359,13 +248,10 @@ class _Newton:
         self.residual = 0.0  # relative residual of the last solve's Newton equations
         self.cg_steps = 0    # conjugate-gradient steps taken
         n = ops.n
-        (b1, b2), small = W.big, W.small
-        e1, e2 = 1.0 / b1.eta[0] ** 2, 1.0 / b2.eta[0] ** 2
-        # 3x3 blocks: Dmu W^-2 Dmu
-        dmu = ops.dmu.reshape(-1, 3)
-        H = small.inverse_square_matrices() * dmu[:, :, None] * dmu[:, None, :]
+        e1, e2 = 1.0 / W.eta[0] ** 2, 1.0 / W.eta[1] ** 2
         values = e1 * ops.p1 + e2 * ops.p2
-        hv = np.concatenate([H[:, ops.iu, ops.ju].ravel(), 1.0 / W.w_nn ** 2])
+        # 3x3 blocks Dmu W^-2 Dmu of the friction cones, W^-2 of the half-lines
+        hv = np.concatenate([W.friction_blocks(ops.dmu), 1.0 / W.eta[lay.nn_cones] ** 2])
         values[ops.blk_pos] += hv  # the contacts' blocks do not overlap
         diagonal = values[ops.diag_pos]  # a copy (fancy index): only the diagonal is shifted
         scale = max(1.0, float(diagonal.max(initial=1.0)))
@@ -382,17 +268,19 @@ class _Newton:
                     raise
         self.factor = factor
         self.dt = np.array([e1, e2])
-        # rank-4 term U C U' from the two large cones
-        cols, cinv = [], np.zeros((4, 4))
-        for k, (sc, sl) in enumerate(((b1, lay.k1), (b2, lay.k2))):
-            vk, uk = sc.v[0], sc.u[0]
-            yu, yv = np.zeros(lay.size), np.zeros(lay.size)
-            yu[sl], yv[sl] = uk, vk
-            cols += [ops.GT(yu), ops.GT(yv)]
-            q = float(uk @ uk)
-            cinv[2 * k:2 * k + 2, 2 * k:2 * k + 2] = sc.eta[0] ** 2 * np.array([[0.0, -0.5], [-0.5, -q]])
-        self.U = np.stack(cols, 1)
-        self.Q = self._sparse_solve(self.U)
+        # rank-4 term U C U' from the two large cones: U's columns are G' u and G' v of
+        # each (u = J v), whose x parts are opposite, so two sparse solves give M^-1 U
+        self.U, cinv = np.zeros((n + 2, 4)), np.zeros((4, 4))
+        for k, A_T in enumerate((ops.A1T, ops.A2T)):
+            eta, v = W.large_cone(k)
+            a = A_T @ v[1:]
+            self.U[:n, 2 * k], self.U[:n, 2 * k + 1] = a, -a  # -A' u[1:] and -A' v[1:]
+            self.U[n + k, 2 * k:2 * k + 2] = -v[0]           # -u0 = -v0
+            cinv[2 * k:2 * k + 2, 2 * k:2 * k + 2] = eta ** 2 * np.array([[0.0, -0.5], [-0.5, -float(v @ v)]])
+        X = factor.solve(self.U[:n, ::2])
+        self.Q = np.empty_like(self.U)
+        self.Q[:n, ::2], self.Q[:n, 1::2] = X, -X
+        self.Q[n:] = self.U[n:] / self.dt[:, None]
         self.cap = np.linalg.inv(cinv + self.U.T @ self.Q)
 
     def _sparse_solve(self, r: np.ndarray) -> np.ndarray:
@@ -403,8 +291,7 @@ class _Newton:
 
     def matvec(self, dz: np.ndarray) -> np.ndarray:
         """G' W^-2 G dz, exactly (no regularisation)."""
-        ops, lay = self.ops, self.ops.lay
-        return ops.GT(self.W.apply2(lay, ops.G(dz), True))
+        return self.ops.GT(self.W.apply2(self.ops.G(dz), True))
 
     def approx(self, r: np.ndarray) -> np.ndarray:
         """The factored (regularised) normal equations solved for ``r``, the rank-4 term by
@@ -451,12 +338,12 @@ class _Newton:
         equations alone lose the accuracy of dy = W^-2 (G dz - ...) where W^-2 is large,
         near the optimum."""
         ops = self.ops
-        dz, ds, dy = self._solve_once(lam, bx, bz, bs)
+        dz, ds, dy, Gdz = self._solve_once(lam, bx, bz, bs)
         scale = max(float(np.abs(bx).max()), float(np.abs(bz).max()), 1e-300)
         cg, previous = False, np.inf
         for _ in range(REFINE_STEPS + 1):
             r1 = bx - ops.GT(dy)
-            r2 = bz - ops.G(dz) - ds
+            r2 = bz - Gdz - ds
             self.residual = max(float(np.abs(r1).max()), float(np.abs(r2).max())) / scale
             if self.residual <= REFINE_TOL:
                 break
@@ -464,20 +351,22 @@ class _Newton:
             # conjugate gradients inside
             cg = cg or (self.factor.single and self.residual > 0.1 * previous)
             previous = self.residual
-            cz, cs, cy = self._solve_once(lam, r1, r2, np.zeros_like(bs), cg)
-            dz, ds, dy = dz + cz, ds + cs, dy + cy
+            cz, cs, cy, Gcz = self._solve_once(lam, r1, r2, np.zeros_like(bs), cg)
+            dz, ds, dy, Gdz = dz + cz, ds + cs, dy + cy, Gdz + Gcz
         return dz, ds, dy
 
     def _solve_once(self, lam, bx, bz, bs, cg=False):
-        ops, lay, W = self.ops, self.ops.lay, self.W
-        t = lay.div(lam, bs)                       # W dy + W^-1 ds = t
-        Wt = W.apply(lay, t)
+        """(dz, ds, dy, G dz) from one solve of the normal equations."""
+        ops, W = self.ops, self.W
+        t = ops.lay.div(lam, bs)                   # W dy + W^-1 ds = t
+        Wt = W.apply(t)
         bz2 = bz - Wt                              # G dz - W^2 dy = bz2
-        rhs = bx + ops.GT(W.apply2(lay, bz2, True))
+        rhs = bx + ops.GT(W.apply2(bz2, True))
         dz = self.cg_normal(rhs) if cg else self.approx(rhs)
-        dy = W.apply2(lay, ops.G(dz) - bz2, True)
-        ds = Wt - W.apply2(lay, dy)
-        return dz, ds, dy
+        Gdz = ops.G(dz)
+        dy = W.apply2(Gdz - bz2, True)
+        ds = Wt - W.apply2(dy)
+        return dz, ds, dy, Gdz
 
 
 def _initial_point(ops: _Operators, factor: PardisoCholesky):
@@ -485,9 +374,7 @@ def _initial_point(ops: _Operators, factor: PardisoCholesky):
     part shifted inside (one shift for all cones, CVXOPT's, gave a duality gap 1000 times
     the optimum and 6 more iterations on the 591-sphere packing)."""
     lay = ops.lay
-    W = _Scaling((_SocScaling(np.ones(1), lay.e[lay.k1][None]), _SocScaling(np.ones(1), lay.e[lay.k2][None])),
-                 _SocScaling(np.ones(len(ops.mu)), lay.e[lay.soc].reshape(-1, 3)), np.ones(len(ops.nn_cols)))
-    newton = _Newton(ops, factor, W, 0.0)
+    newton = _Newton(ops, factor, _Scaling.identity(lay), 0.0)
     z = newton.solve_normal(ops.GT(ops.h))   # G'G z = G' h
     s = ops.h - ops.G(z)
     y = ops.G(newton.solve_normal(-ops.c))          # y = G (G'G)^-1 (-c)
@@ -582,7 +469,7 @@ def solve(
     key = (_fingerprint(problem), threads, precision) if reuse and small else None
     ops, factor = _REUSABLE.pop(key, (None, None))
     if ops is None:
-        ops = _Operators(problem)
+        ops = _Operators(problem, threads)
         factor = PardisoCholesky(ops.pattern, threads=threads, single=precision == "mixed")
     else:
         ops = ops.for_problem(problem)
@@ -615,7 +502,7 @@ def solve(
                 status = "time_limit"
                 break
             W = _Scaling.of(lay, s, y)
-            lam = W.apply(lay, y)
+            lam = W.apply(y)
             mu = gap / lay.degree
             lam2 = lay.prod(lam, lam)
             if factor.single and double_next:
@@ -639,14 +526,14 @@ def solve(
             # Mehrotra's centring from the affine step's gap ((1 - alpha_a)^3 measured no better)
             sigma = max(0.0, min(1.0, float((s + alpha_a * ds_a) @ (y + alpha_a * dy_a)) / gap)) ** 3
             # corrector: centring and the second-order term
-            cross = lay.prod(W.apply(lay, ds_a, True), W.apply(lay, dy_a))
+            cross = lay.prod(W.apply(ds_a, True), W.apply(dy_a))
             bs = -lam2 - cross + sigma * mu * lay.e
             dz, ds, dy = newton.solve(lam, -(1 - sigma) * rx, -(1 - sigma) * rz, bs)
             step = min(lay.step(s, ds), lay.step(y, dy))
             for _ in range(correctors if step < CORRECTOR_BELOW else 0):
                 # repeated corrector (Carpenter, Lustig, Mulvey and Shanno 1993): the
                 # second-order term of the last direction, kept while the step grows
-                cross = lay.prod(W.apply(lay, ds, True), W.apply(lay, dy))
+                cross = lay.prod(W.apply(ds, True), W.apply(dy))
                 bs = -lam2 - cross + sigma * mu * lay.e
                 d = newton.solve(lam, -(1 - sigma) * rx, -(1 - sigma) * rz, bs)
                 longer = min(lay.step(s, d[1]), lay.step(y, d[2]))
