@@ -369,6 +369,24 @@ class _Newton:
         return dz, ds, dy, Gdz
 
 
+def _predictor(ops: _Operators, factor: PardisoCholesky, W: _Scaling, regularization: float,
+               lam: np.ndarray, rx: np.ndarray, rz: np.ndarray, lam2: np.ndarray):
+    """(factor, Newton system, affine-scaling direction) of one iteration: a single-
+    precision factor whose factorisation fails (rounding made the matrix indefinite) or
+    whose refinement no longer reaches REFINE_TOL is replaced by a double one."""
+    if factor.single:
+        try:
+            newton = _Newton(ops, factor, W, regularization)
+            direction = newton.solve(lam, -rx, -rz, -lam2)
+            if newton.residual <= REFINE_TOL:
+                return factor, newton, direction
+        except PardisoError as err:
+            log.debug("ipm: single precision: %s", err)
+        factor = PardisoCholesky(ops.pattern, threads=factor.threads)
+    newton = _Newton(ops, factor, W, regularization)
+    return factor, newton, newton.solve(lam, -rx, -rz, -lam2)
+
+
 def _initial_point(ops: _Operators, factor: PardisoCholesky):
     """CVXOPT's: min |s| s.t. G z + s = h; min |y| s.t. G' y + c = 0; then each cone's
     part shifted inside (one shift for all cones, CVXOPT's, gave a duality gap 1000 times
@@ -505,23 +523,12 @@ def solve(
             lam = W.apply(y)
             mu = gap / lay.degree
             lam2 = lay.prod(lam, lam)
-            if factor.single and double_next:
-                factor, switched_at = PardisoCholesky(ops.pattern, threads=threads), it
-            newton = None
-            if factor.single:
-                try:
-                    newton = _Newton(ops, factor, W, regularization)
-                    # predictor (affine scaling)
-                    dz_a, ds_a, dy_a = newton.solve(lam, -rx, -rz, -lam2)
-                    if newton.residual > REFINE_TOL:
-                        newton = None  # single precision no longer refines to REFINE_TOL
-                except PardisoError as err:  # rounding made the matrix indefinite
-                    log.debug("ipm: single precision at iteration %d: %s", it, err)
-                if newton is None:  # double from now on
-                    factor, switched_at = PardisoCholesky(ops.pattern, threads=threads), it
-            if newton is None:
-                newton = _Newton(ops, factor, W, regularization)
-                dz_a, ds_a, dy_a = newton.solve(lam, -rx, -rz, -lam2)
+            single = factor.single
+            if single and double_next:
+                factor = PardisoCholesky(ops.pattern, threads=threads)
+            factor, newton, (dz_a, ds_a, dy_a) = _predictor(ops, factor, W, regularization, lam, rx, rz, lam2)
+            if single and not factor.single:
+                switched_at = it  # double from now on
             alpha_a = min(1.0, lay.step(s, ds_a), lay.step(y, dy_a))
             # Mehrotra's centring from the affine step's gap ((1 - alpha_a)^3 measured no better)
             sigma = max(0.0, min(1.0, float((s + alpha_a * ds_a) @ (y + alpha_a * dy_a)) / gap)) ** 3
