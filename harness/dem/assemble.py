@@ -15,11 +15,11 @@ from pathlib import Path
 
 import numpy as np
 
-from ..conventions import WALL
 from ..dataset import Dataset, positions_in
 from ..derived_columns import pair_normals, pair_points, wall_points
+from ..io.frame_dataset import PairContacts, WallContacts, frame_dataset
+from ..io.frame_dataset import atom_force_mismatch as frame_atom_force_mismatch
 from ..io.liggghts_dump import DumpFormatError, DumpFrame, read_last_frame
-from ..operators import stresses_from_forces
 from .config import DemConfig
 from .deck import WALLS, wall
 
@@ -88,35 +88,14 @@ def assemble_stage(stage_dir: Path, cfg: DemConfig, wall_positions: dict[str, fl
     wall_point = wall_normal * 0.0
     for k, w in enumerate(WALLS):
         wall_point[k, wall(w).axis] = level[k]
-    n_w = wall_normal[mesh_w]
     x_w = wall_points(centre, p_w, wall_point, wall_normal, mesh_w)  # the centre with the wall's coordinate
-    if cfg.friction_pw == 0.0:
-        f_wall = np.sum(f_wall * n_w, axis=1, keepdims=True) * n_w
-
-    n_pp = len(p_pair)
-    ds = Dataset(
-        particle_id=ids, centre_m=centre, radius_m=radius,
-        volume_m3=4.0 / 3.0 * np.pi * radius**3,
-        stress_pa=np.zeros((len(ids), 6)),
-        contact_p=np.concatenate([p_pair, p_w]),
-        contact_q=np.concatenate([q_pair, np.full(len(key), WALL)]),
-        contact_wall=np.concatenate([np.full(n_pp, WALL), mesh_w]),
-        contact_point_m=np.vstack([x_pair, x_w]),
-        contact_normal=np.vstack([n_pair, n_w]),
-        contact_friction=np.concatenate([np.full(n_pp, cfg.friction_pp), np.full(len(key), cfg.friction_pw)]),
-        force_n=np.vstack([f_pair, f_wall]),
-        wall_name=WALLS, wall_normal=wall_normal, wall_point_m=wall_point, meta=meta,
-    )
-    return ds.replace(stress_pa=stresses_from_forces(ds, ds.force_n))
+    return frame_dataset(ids, centre, radius, PairContacts(p_pair, q_pair, x_pair, n_pair, f_pair),
+                         WallContacts(p_w, mesh_w, x_w, f_wall), WALLS, wall_normal, wall_point, cfg.friction_pp,
+                         cfg.friction_pw, meta)
 
 
 def atom_force_mismatch(stage_dir: Path, ds: Dataset) -> float:
     """max |sum of dumped contact forces - per-atom force fx fy fz| / <|f|> (a cross-check)."""
     atoms = read_last_frame(stage_dir / "atoms.dump")
     order = np.argsort(atoms.column("id"))
-    f_atom = atoms.columns_of("fx", "fy", "fz")[order]
-    total = np.zeros_like(f_atom)
-    np.add.at(total, ds.contact_p, ds.force_n)
-    pair = ds.contact_q >= 0
-    np.add.at(total, ds.contact_q[pair], -ds.force_n[pair])
-    return float(np.abs(total - f_atom).max() / np.linalg.norm(ds.force_n, axis=1).mean())
+    return frame_atom_force_mismatch(ds, atoms.columns_of("fx", "fy", "fz")[order])

@@ -37,13 +37,12 @@ from typing import Any
 
 import numpy as np
 
-from ..conventions import WALL
 from ..dataset import Dataset
 from ..equilibrium import equilibrium_report
 from ..errors import UserError
-from ..operators import stresses_from_forces
 from ..table_checks import did_you_mean, positions_in
 from ..toml_files import read_toml
+from .frame_dataset import PairContacts, WallContacts, atom_force_mismatch, frame_dataset
 from .liggghts_dump import DumpFormatError, DumpFrame, read_last_frame
 
 log = logging.getLogger(__name__)
@@ -114,10 +113,7 @@ def read_lammps(path: str | Path) -> Dataset:
     w_w = np.concatenate([np.zeros(0, np.int64), *(np.full(len(rows), k) for k, (rows, _, _) in enumerate(per_wall))])
     x_w = np.vstack([np.zeros((0, 3)), *(x for _, x, _ in per_wall)])
     f_w = np.vstack([np.zeros((0, 3)), *(f for _, _, f in per_wall)])
-    n_w = wall_normal[w_w]
     mats = side["materials"]
-    if mats["friction_pw"] == 0.0:
-        f_w = np.sum(f_w * n_w, axis=1, keepdims=True) * n_w
 
     meta = {
         "name": side.get("name") or folder.name,
@@ -127,39 +123,14 @@ def read_lammps(path: str | Path) -> Dataset:
     }
     if "description" in side:
         meta["description"] = side["description"]
-    n_pp = len(p)
-    ds = Dataset(
-        particle_id=ids, centre_m=centre, radius_m=radius,
-        volume_m3=4.0 / 3.0 * np.pi * radius**3,
-        stress_pa=np.zeros((len(ids), 6)),
-        contact_p=np.concatenate([p, p_w]),
-        contact_q=np.concatenate([q, np.full(len(p_w), WALL)]),
-        contact_wall=np.concatenate([np.full(n_pp, WALL), w_w]),
-        contact_point_m=np.vstack([x_pair, x_w]),
-        contact_normal=np.vstack([n_pair, n_w]),
-        contact_friction=np.concatenate([np.full(n_pp, float(mats["friction_pp"])),
-                                         np.full(len(p_w), float(mats["friction_pw"]))]),
-        force_n=np.vstack([f_pair, f_w]),
-        wall_name=tuple(str(w["name"]) for w in walls), wall_normal=wall_normal, wall_point_m=wall_point,
-        meta=meta,
-    )
-    ds = ds.replace(stress_pa=stresses_from_forces(ds, ds.force_n))
+    ds = frame_dataset(ids, centre, radius, PairContacts(p, q, x_pair, n_pair, f_pair), WallContacts(p_w, w_w, x_w, f_w),
+                       tuple(str(w["name"]) for w in walls), wall_normal, wall_point, mats["friction_pp"],
+                       mats["friction_pw"], meta)
     report = equilibrium_report(ds).to_dict()
-    report["atom_force_mismatch"] = atom_force_mismatch(atoms, order, ds)
+    report["atom_force_mismatch"] = atom_force_mismatch(ds, atoms.columns_of("fx", "fy", "fz")[order])
     log.info("%s: %d particles, %d contacts, |K_eq f|/|K_st f| = %.2e", folder, ds.n_particles,
              ds.n_contacts, report["equilibrium_residual"])
     return ds.replace(meta={**meta, "equilibrium": report})
-
-
-def atom_force_mismatch(atoms: DumpFrame, order: np.ndarray, ds: Dataset) -> float:
-    """max |sum of contact forces - dumped per-atom force| / <|f|>: a cross-check that holds
-    when contacts are the only forces (no gravity, no damping fix at the dump)."""
-    f_atom = atoms.columns_of("fx", "fy", "fz")[order]
-    total = np.zeros_like(f_atom)
-    np.add.at(total, ds.contact_p, ds.force_n)
-    pair = ds.contact_q >= 0
-    np.add.at(total, ds.contact_q[pair], -ds.force_n[pair])
-    return float(np.abs(total - f_atom).max() / np.linalg.norm(ds.force_n, axis=1).mean())
 
 
 # ---- dumps -> contact arrays -------------------------------------------------------------
