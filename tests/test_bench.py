@@ -12,10 +12,8 @@ import pytest
 
 from harness import registry
 from harness.cli import main
-from harness.dem.assemble import assemble_stage
-from harness.dem.config import DemConfig
 
-from .datafiles import SMALL_CONFIG, SMALL_STAGE, SMALL_WALL_POSITIONS
+from .datafiles import small_dataset
 
 REPO = Path(__file__).resolve().parents[1]
 PLUGIN = REPO / "examples" / "plugin_method" / "harness_plugin_example" / "methods.py"
@@ -25,9 +23,7 @@ LSQ = f"{PLUGIN}:unconstrained_lsq"
 @pytest.fixture(scope="module")
 def suite(tmp_path_factory) -> Path:
     root = tmp_path_factory.mktemp("bench")
-    ds = assemble_stage(SMALL_STAGE, DemConfig(**SMALL_CONFIG), SMALL_WALL_POSITIONS,
-                        {"name": "small", "loading": {"geometry": "uniaxial", "pressure_pa": 1e5},
-                         "materials": {"youngs_modulus_pa": 1e9, "friction_pp": 0.4}})
+    ds = small_dataset()
     folder = ds.save(root / "small")
     path = root / "tiny.toml"
     path.write_text(textwrap.dedent(f"""

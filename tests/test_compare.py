@@ -13,15 +13,13 @@ import pandas as pd
 import pytest
 
 from harness.cli import main
-from harness.dem.assemble import assemble_stage
-from harness.dem.config import DemConfig
 from harness.errors import UserError
 from harness.scenarios.compare import compare_results, direction, floor
 from harness.scenarios.evaluate import PointResult
 from harness.scenarios.overrides import apply_overrides, parse_assignment
 from harness.scenarios.spec import load_scenario
 
-from .datafiles import SMALL_CONFIG, SMALL_STAGE, SMALL_WALL_POSITIONS
+from .datafiles import small_dataset
 
 
 def shifted(point) -> PointResult:
@@ -56,9 +54,7 @@ x = [1.0, 2.0]
 @pytest.fixture(scope="module")
 def setup(tmp_path_factory):
     tmp_path = tmp_path_factory.mktemp("compare")
-    ds = assemble_stage(SMALL_STAGE, DemConfig(**SMALL_CONFIG), SMALL_WALL_POSITIONS,
-                        {"name": "small", "loading": {"geometry": "uniaxial", "pressure_pa": 1e5},
-                         "materials": {"youngs_modulus_pa": 1e9, "friction_pp": 0.4}})
+    ds = small_dataset()
     ds.save(tmp_path / "small")
     scen = tmp_path / "scenarios"
     scen.mkdir()

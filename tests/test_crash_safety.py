@@ -21,10 +21,8 @@ import pytest
 
 from harness.atomic import KeyLock, atomic_folder, atomic_write_text
 from harness.dataset import Dataset, DatasetError
-from harness.dem.assemble import assemble_stage
-from harness.dem.config import DemConfig
 
-from .datafiles import SMALL_CONFIG, SMALL_STAGE, SMALL_WALL_POSITIONS
+from .datafiles import small_dataset
 from .test_scenarios import basic
 
 REPO = Path(__file__).resolve().parents[1]
@@ -32,9 +30,7 @@ REPO = Path(__file__).resolve().parents[1]
 
 @pytest.fixture(scope="module")
 def small_dir(tmp_path_factory):
-    ds = assemble_stage(SMALL_STAGE, DemConfig(**SMALL_CONFIG), SMALL_WALL_POSITIONS,
-                        {"name": "small", "loading": {"geometry": "uniaxial", "pressure_pa": 1e5},
-                         "materials": {"youngs_modulus_pa": 1e9, "friction_pp": 0.4}})
+    ds = small_dataset()
     root = tmp_path_factory.mktemp("data")
     ds.save(root / "small")
     return root
@@ -106,7 +102,7 @@ def _assert_cache_whole(cache: Path) -> set[str]:
     entries = list(cache.rglob("*.json"))
     for p in entries:
         assert json.loads(p.read_text())["ok"], p
-    assert not list(cache.rglob("*.tmp")) or all(time.time() - p.stat().st_mtime < 3600 for p in cache.rglob("*.tmp"))
+    assert all(time.time() - p.stat().st_mtime < 3600 for p in cache.rglob(".*.tmp-*"))
     return {p.stem for p in entries}
 
 
@@ -189,3 +185,18 @@ def test_a_killed_dataset_build_leaves_nothing_half_written_and_resumes(tmp_path
     ds = Dataset.load(out / "uniaxial_E1GPa_P0.1MPa")  # whole and valid
     assert ds.n_particles == 80 and ds.meta["name"] == "uniaxial_E1GPa_P0.1MPa"
     assert not [p.name for p in out.iterdir() if p.name.startswith(".")]  # no temporaries left
+
+
+def test_the_point_cache_sweeps_old_temporaries_and_keeps_fresh_ones(tmp_path):
+    from harness.scenarios.cache import PointCache
+
+    cache = PointCache(tmp_path)
+    cache.put("ab12", {"ok": True})
+    assert json.loads(cache.path("ab12").read_text())["ok"]
+    old, fresh = tmp_path / "ab" / ".ab34.json.tmp-dead", tmp_path / "ab" / ".ab56.json.tmp-live"
+    old.write_text("{")
+    fresh.write_text("{")
+    os.utime(old, (time.time() - 7200, time.time() - 7200))
+    PointCache(tmp_path)
+    assert not old.exists() and fresh.exists()
+    assert not list(tmp_path.rglob(".ab12*"))  # put left no temporary of its own

@@ -8,18 +8,14 @@ import pytest
 
 from harness.dataset import Dataset, DatasetError
 from harness.dataset_cli import dataset_info
-from harness.dem.assemble import assemble_stage
-from harness.dem.config import DemConfig
 from harness.operators import build_operators
 
-from .datafiles import SMALL_CONFIG, SMALL_STAGE, SMALL_WALL_POSITIONS
+from .datafiles import small_dataset
 
 
 @pytest.fixture(scope="module")
 def small():
-    return assemble_stage(SMALL_STAGE, DemConfig(**SMALL_CONFIG), SMALL_WALL_POSITIONS,
-                          {"name": "small", "loading": {"geometry": "uniaxial", "pressure_pa": 1e5},
-                           "materials": {"youngs_modulus_pa": 1e9}})
+    return small_dataset({"youngs_modulus_pa": 1e9})
 
 
 def test_round_trip(tmp_path, small):

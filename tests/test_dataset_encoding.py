@@ -15,14 +15,12 @@ import pytest
 from harness.dataset import Dataset, bit_differences
 from harness.dataset_cli import SHIPPED, shipped_datasets
 from harness.dataset_schema import STRESS_COLUMNS
-from harness.dem.assemble import assemble_stage
-from harness.dem.config import DemConfig
 from harness.dem.history import thermo_of
 from harness.derived_columns import contact_stresses, derivable
 from harness.operators import stresses_from_forces
 from harness.parquet_files import write_parquet
 
-from .datafiles import SMALL_CONFIG, SMALL_STAGE, SMALL_WALL_POSITIONS
+from .datafiles import small_dataset
 
 DERIVED = {"particles": list(STRESS_COLUMNS), "contacts": ["x", "y", "z", "nx", "ny", "nz"]}
 
@@ -76,9 +74,7 @@ def test_stages_of_a_run_share_one_thermo_table():
 
 @pytest.fixture(scope="module")
 def small() -> Dataset:
-    return assemble_stage(SMALL_STAGE, DemConfig(**SMALL_CONFIG), SMALL_WALL_POSITIONS,
-                          {"name": "small", "loading": {"geometry": "uniaxial", "pressure_pa": 1e5},
-                           "materials": {"youngs_modulus_pa": 1e9}})
+    return small_dataset({"youngs_modulus_pa": 1e9})
 
 
 def _columns(folder, table):

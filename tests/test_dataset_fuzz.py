@@ -26,12 +26,10 @@ from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 
 from harness.dataset import Dataset
-from harness.dem.assemble import assemble_stage
-from harness.dem.config import DemConfig
 from harness.errors import UserError
 from harness.inference import InferenceSettings, infer
 
-from .datafiles import SMALL_CONFIG, SMALL_STAGE, SMALL_WALL_POSITIONS
+from .datafiles import small_dataset
 
 TABLES = ("particles", "contacts", "walls")
 VALUES = st.one_of(
@@ -44,9 +42,7 @@ VALUES = st.one_of(
 
 @pytest.fixture(scope="module")
 def source(tmp_path_factory) -> Path:
-    ds = assemble_stage(SMALL_STAGE, DemConfig(**SMALL_CONFIG), SMALL_WALL_POSITIONS,
-                        {"name": "small", "loading": {"geometry": "uniaxial", "pressure_pa": 1e5},
-                         "materials": {"youngs_modulus_pa": 1e9, "friction_pp": 0.4}})
+    ds = small_dataset()
     return ds.save(tmp_path_factory.mktemp("fuzz") / "small")
 
 

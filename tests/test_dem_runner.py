@@ -1,6 +1,5 @@
 """Deck rendering, and end-to-end LIGGGHTS runs (skipped when the binary is absent)."""
 
-import json
 import time
 
 import pytest

@@ -18,7 +18,7 @@ from harness.scenarios.cache import PointCache
 from harness.scenarios.regenerate import run_scenarios
 from harness.scenarios.spec import ScenarioError, load_scenario
 
-from .datafiles import SMALL_CONFIG, SMALL_STAGE, SMALL_WALL_POSITIONS
+from .datafiles import SMALL_CONFIG, SMALL_STAGE, SMALL_WALL_POSITIONS, small_dataset
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -49,9 +49,7 @@ def max_force_error(ev):
 
 @pytest.fixture(scope="module")
 def small(tmp_path_factory) -> Path:
-    ds = assemble_stage(SMALL_STAGE, DemConfig(**SMALL_CONFIG), SMALL_WALL_POSITIONS,
-                        {"name": "small", "loading": {"geometry": "uniaxial", "pressure_pa": 1e5},
-                         "materials": {"youngs_modulus_pa": 1e9, "friction_pp": 0.4}})
+    ds = small_dataset()
     return ds.save(tmp_path_factory.mktemp("ext") / "small")
 
 

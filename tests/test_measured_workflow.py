@@ -9,8 +9,6 @@ import pandas as pd
 import pytest
 
 from harness.cli import main
-from harness.dem.assemble import assemble_stage
-from harness.dem.config import DemConfig
 from harness.inference import InferenceSettings, infer
 from harness.measured import export_measured, read_measured
 from harness.measured.estimate import monte_carlo, stress_amplitude
@@ -18,16 +16,14 @@ from harness.measured.regression import fit_from_points
 from harness.measured.workflow import run_measured
 from harness.perturbations import add_stress_noise, drop_stresses
 
-from .datafiles import SMALL_CONFIG, SMALL_STAGE, SMALL_WALL_POSITIONS
+from .datafiles import small_dataset
 
 EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "measured_example"
 
 
 @pytest.fixture(scope="module")
 def small():
-    return assemble_stage(SMALL_STAGE, DemConfig(**SMALL_CONFIG), SMALL_WALL_POSITIONS,
-                          {"name": "small", "loading": {"geometry": "uniaxial", "pressure_pa": 1e5},
-                           "materials": {"youngs_modulus_pa": 1e9, "friction_pp": 0.4, "friction_pw": 0.0}})
+    return small_dataset({"youngs_modulus_pa": 1e9, "friction_pp": 0.4, "friction_pw": 0.0})
 
 
 @pytest.fixture(scope="module")

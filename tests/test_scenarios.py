@@ -14,17 +14,15 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-from harness.dem.assemble import assemble_stage
-from harness.dem.config import DemConfig
 from harness.scenarios import cache as cache_mod
 from harness.scenarios.cache import PointCache, key_material, point_key
 from harness.scenarios.compare import compare_results
 from harness.scenarios.regenerate import run_scenarios
 from harness.scenarios.report import write_report
 from harness.errors import UserError
-from harness.scenarios.spec import ScenarioError, expand, load_scenario, parse_scenario
+from harness.scenarios.spec import ScenarioError, expand, load_scenario
 
-from .datafiles import SMALL_CONFIG, SMALL_STAGE, SMALL_WALL_POSITIONS
+from .datafiles import small_dataset
 
 REPO = Path(__file__).resolve().parents[1]
 FAKE = "tests.scenario_helpers:fake"
@@ -32,9 +30,7 @@ FAKE = "tests.scenario_helpers:fake"
 
 @pytest.fixture(scope="module")
 def small_dir(tmp_path_factory):
-    ds = assemble_stage(SMALL_STAGE, DemConfig(**SMALL_CONFIG), SMALL_WALL_POSITIONS,
-                        {"name": "small", "loading": {"geometry": "uniaxial", "pressure_pa": 1e5},
-                         "materials": {"youngs_modulus_pa": 1e9, "friction_pp": 0.4}})
+    ds = small_dataset()
     root = tmp_path_factory.mktemp("data")
     ds.save(root / "small")
     return root

@@ -136,14 +136,10 @@ def test_paper_layout_puts_the_published_value_beside_ours(table07):
 
 @pytest.fixture(scope="module")
 def small(tmp_path_factory):
-    from harness.dem.assemble import assemble_stage
-    from harness.dem.config import DemConfig
 
-    from .datafiles import SMALL_CONFIG, SMALL_STAGE, SMALL_WALL_POSITIONS
+    from .datafiles import small_dataset
 
-    ds = assemble_stage(SMALL_STAGE, DemConfig(**SMALL_CONFIG), SMALL_WALL_POSITIONS,
-                        {"name": "small", "loading": {"geometry": "uniaxial", "pressure_pa": 1e5},
-                         "materials": {"youngs_modulus_pa": 1e9, "friction_pp": 0.4}})
+    ds = small_dataset()
     root = tmp_path_factory.mktemp("data")
     ds.save(root / "small")
     return str(root / "small")

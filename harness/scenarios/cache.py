@@ -19,7 +19,6 @@ import hashlib
 import json
 import logging
 import os
-import tempfile
 import time
 from functools import lru_cache
 from pathlib import Path
@@ -27,6 +26,7 @@ from typing import Any
 
 import numpy as np
 
+from ..atomic import STALE_TMP_S, atomic_write_text
 from ..inference.solvers import DEFAULT_SOLVER
 from ..perturbations import chain_draws
 from ..registry import METHODS, METRICS, PERTURBATIONS, SOLVERS, code_hash
@@ -36,7 +36,6 @@ log = logging.getLogger(__name__)
 CACHE_FORMAT = 2
 REPO = Path(__file__).resolve().parents[2]
 DEFAULT_CACHE = REPO / ".cache" / "points"
-_STALE_TMP_S = 3600.0
 
 
 def cache_dir(explicit: str | Path | None = None) -> Path:
@@ -170,30 +169,19 @@ class PointCache:
         return entry
 
     def put(self, key: str, entry: dict[str, Any]) -> None:
-        """Store an entry atomically (temp file in the same folder, fsync, os.replace)."""
+        """Store an entry atomically (harness.atomic: a temporary sibling, fsync, os.replace)."""
         if self.folder is None:
             return
-        path = self.path(key)
-        path.parent.mkdir(parents=True, exist_ok=True)
         entry = {**entry, "key": key,
                  "stored_utc": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")}
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{key}.", suffix=".tmp")
-        try:
-            with os.fdopen(fd, "w") as fh:
-                json.dump(entry, fh, default=_json_default)
-                fh.flush()
-                os.fsync(fh.fileno())
-            os.replace(tmp, path)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
+        atomic_write_text(self.path(key), json.dumps(entry, default=_json_default))
 
     def _sweep_stale_tmp(self) -> None:
-        """Remove temp files left by killed runs (old enough not to belong to a live one)."""
+        """Remove temporaries left by killed runs (old enough not to belong to a live one)."""
         now = time.time()
-        for tmp in self.folder.glob("*/.*.tmp"):
+        for tmp in self.folder.glob("*/.*.tmp-*"):
             try:
-                if now - tmp.stat().st_mtime > _STALE_TMP_S:
+                if now - tmp.stat().st_mtime > STALE_TMP_S:
                     tmp.unlink()
             except FileNotFoundError:
                 pass
