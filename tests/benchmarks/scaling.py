@@ -37,6 +37,7 @@ def side_for(n: int) -> tuple[int, int, int]:
 
 def provenance() -> dict:
     import clarabel
+    import numba
     import scipy
 
     from harness.inference.solvers.ipm_ import _mkl_version
@@ -51,6 +52,7 @@ def provenance() -> dict:
         "git_commit": git("rev-parse", "HEAD"), "git_dirty": bool(git("status", "--porcelain", "--",
                                                                         "harness/inference")),
         "clarabel": clarabel.__version__, "mkl": _mkl_version(), "numpy": np.__version__, "scipy": scipy.__version__,
+        "numba": numba.__version__,
         "python": platform.python_version(), "machine": platform.machine(),
         "processor": platform.processor(), "cpu_count": os.cpu_count(),
         "load_average_at_start": os.getloadavg(),
@@ -69,19 +71,27 @@ CONFIGS = {
 
 
 def one_row(n: int, config: str, time_limit: float) -> dict:
-    """Generate, build and solve one size in this process; peak RSS of the process (MB)."""
+    """Generate, build and solve one size in this process; peak RSS of the process (MB).
+    A 27-sphere solve first takes the one-time costs of a process (the ipm's compiled
+    kernels loaded from numba's cache, imports), recorded as warmup_seconds."""
+    solver, options = CONFIGS[config]
+    t0 = time.perf_counter()
+    tiny = add_stress_noise(lattice_packing((3, 3, 3), seed=1, mean_force_n=0.1, balanced=False), 1.0,
+                            np.random.default_rng(0))
+    solve(build_problem(tiny), solver, **options)
+    warmup = time.perf_counter() - t0
     t0 = time.perf_counter()
     ds = lattice_packing(side_for(n), seed=1, mean_force_n=0.1, balanced=False)
     ds = add_stress_noise(ds, 1.0, np.random.default_rng(0))
     gen = time.perf_counter() - t0
     pb = build_problem(ds)
-    solver, options = CONFIGS[config]
     sol = solve(pb, solver, time_limit=time_limit, **options)
     return dict(n_particles=ds.n_particles, n_contacts=ds.n_contacts, n_equations=pb.n_equations,
                 n_unknowns=pb.n_unknowns, config=config, solver=sol.solver, status=sol.status,
                 formulation=sol.formulation, load_average_1min=os.getloadavg()[0],
                 iterations=sol.iterations, build_seconds=sol.build_seconds,
                 solve_seconds=sol.solve_seconds, objective=sol.objective, generate_seconds=gen,
+                warmup_seconds=warmup,
                 peak_rss_mb=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
                 packing=f"jittered cubic lattice {side_for(n)}, tests/synthetic.py seed 1")
 
