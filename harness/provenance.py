@@ -10,17 +10,18 @@ from functools import lru_cache
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
-PACKAGES = ("numpy", "scipy", "clarabel", "osqp", "pandas", "pyarrow", "matplotlib")
+PACKAGES = ("numpy", "scipy", "clarabel", "osqp", "pandas", "pyarrow", "matplotlib", "numba", "mkl")
 
 
 @lru_cache(maxsize=1)
 def git_commit() -> str:
-    """HEAD commit of the harness checkout, '+dirty' when the work tree has changes."""
+    """HEAD commit of the harness checkout, '+dirty' when tracked files other than the
+    regenerated results/ have changes (a regeneration rewrites results/ as it goes)."""
     try:
         head = subprocess.run(["git", "rev-parse", "HEAD"], cwd=REPO, capture_output=True, text=True,
                               check=True).stdout.strip()
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=REPO,
-                               capture_output=True, text=True).stdout.strip()
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no", "--", ".",
+                                ":(exclude)results"], cwd=REPO, capture_output=True, text=True).stdout.strip()
         return head + ("+dirty" if dirty else "")
     except (OSError, subprocess.CalledProcessError):
         return "unknown"

@@ -377,3 +377,25 @@ def test_an_evaluator_that_infers_has_its_back_end_and_problem_code_in_the_key()
     assert other["solver"] != code["solver"]
     sources = "".join(_closure_sources(evaluate_reading))
     assert "def build_problem(" in sources and "def infer(" in sources
+
+
+def test_provenance_calls_a_checkout_dirty_for_code_changes_not_for_rewritten_results(tmp_path, monkeypatch):
+    import subprocess
+
+    from harness import provenance
+
+    def git(*args):
+        subprocess.run(["git", *args], cwd=tmp_path, check=True, capture_output=True)
+    git("init", "-q")
+    (tmp_path / "results").mkdir()
+    (tmp_path / "results" / "table.csv").write_text("a\n")
+    (tmp_path / "code.py").write_text("x = 1\n")
+    git("add", ".")
+    git("-c", "user.name=t", "-c", "user.email=t@t", "commit", "-q", "-m", "init")
+    monkeypatch.setattr(provenance, "REPO", tmp_path)
+    commit = provenance.git_commit.__wrapped__
+    assert not commit().endswith("+dirty")
+    (tmp_path / "results" / "table.csv").write_text("b\n")  # what a regeneration does
+    assert not commit().endswith("+dirty")
+    (tmp_path / "code.py").write_text("x = 2\n")
+    assert commit().endswith("+dirty")
