@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from harness.dataset import Dataset
@@ -91,6 +91,7 @@ def test_friction_blocks_are_the_inverse_squared_scaling(case):
 
 @settings(max_examples=200, deadline=None)
 @given(point_and_vector())
+@example((np.array([0, 2]), np.array([2.0, 1.0]), np.array([np.nextafter(9.0, 0.0), -9.0])))  # along the boundary
 def test_step_length_stops_on_the_boundary(case):
     starts, x, d = case
     alpha = cones.max_step(starts, x, d)

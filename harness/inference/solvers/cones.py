@@ -86,10 +86,18 @@ def max_step(starts: np.ndarray, x: np.ndarray, d: np.ndarray) -> float:
         qa = d0 * d0 - dd
         if not (qa < 0.0 or d0 < 0.0):
             continue
-        hit = True
         qb = x0 * d0 - xd
         qc = (x0 - math.sqrt(xx)) * (x0 + math.sqrt(xx))
-        r = qc / (-qb + math.sqrt(max(qb * qb - qa * qc, 0.0)))
+        den = -qb + math.sqrt(max(qb * qb - qa * qc, 0.0))
+        if not den > 0.0 and qc > 0.0:
+            # no root ahead: d runs along the cone's boundary (qa is 0 but for rounding,
+            # found by the property test: x = (2, 1), d = (9 - 1 ulp, -9)); only the apex can stop it
+            if d0 >= 0.0:
+                continue
+            r = -x0 / d0
+        else:
+            r = qc / den
+        hit = True
         if r > 0.0 and r < alpha:
             alpha = r
     if hit and alpha == np.inf:
