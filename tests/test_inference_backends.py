@@ -174,6 +174,23 @@ def test_an_optimal_status_beaten_by_an_earlier_feasible_point_is_refuted(noisy)
     assert sol.status == "inaccurate" and "refuted" in sol.attempts[-1], sol.attempts
 
 
+def test_a_lower_objective_refutes_only_beyond_the_tolerance(noisy):
+    """An earlier point lower by less than the solve's tolerance does not refute an
+    optimum (near a zero optimum every objective is within tol of it)."""
+    import dataclasses
+
+    from harness.inference.attempts import _refuted
+
+    pb = build_problem(noisy)
+    sol = solve(pb, "clarabel")
+    near_zero = dataclasses.replace(sol, objective=7e-14)
+    lower = [("as given", dataclasses.replace(sol, objective=1e-15))]
+    assert _refuted(pb, near_zero, lower, tol=1e-8) == ""
+    assert _refuted(pb, near_zero, lower, tol=1e-16) == "as given"
+    clearly_lower = [("as given", dataclasses.replace(sol, objective=sol.objective * 0.9))]
+    assert _refuted(pb, sol, clearly_lower, tol=1e-8) == "as given"
+
+
 def test_a_zero_optimum_is_flagged_degenerate(noisy):
     """A method-1 problem whose only feasible point is f = 0 (here: the hard constraint
     says the normal forces, all >= 0, sum to zero) is optimal and flagged degenerate."""

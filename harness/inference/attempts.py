@@ -8,7 +8,8 @@ non-optimal status. The returned Solution names the attempt that gave it
 (``Solution.attempt``) and lists every attempt tried with its status
 (``Solution.attempts``); when none is optimal it is the last attempt's, with its status.
 An attempt the back-end calls optimal is refuted (kept as "inaccurate") when an earlier
-attempt reached a lower objective at a point that satisfies the constraints: measured on
+attempt reached an objective lower by more than the tolerance, at a point that satisfies
+the constraints: measured on
 method 2 after a 1 km origin shift, where Clarabel called "Solved" points whose objective
 was 4-5 times that of its own numerical-error iterates. A solution whose forces are all
 zero is flagged ``degenerate`` (a result of the method, e.g. method 1 with missing contacts).
@@ -91,8 +92,12 @@ def run_attempt(problem: Problem, solver: str, options: dict[str, Any], attempt:
 
 
 #: an optimal attempt is refuted when an earlier, constraint-feasible attempt reached an
-#: objective lower by more than this fraction
+#: objective lower by more than this fraction of it and by more than the solve's
+#: tolerance (an optimum certified to an absolute gap of tol may lie that far above the
+#: true one: near a zero optimum, exact stresses, 1e-14 against 1e-15 refutes nothing)
 REFUTE_RELATIVE = 1e-6
+#: the back-ends' default tolerance, for a caller that gives none
+DEFAULT_TOL = 1e-8
 #: constraint violation (scaled units, relative to max(1, max |x|)) below which an
 #: attempt's point counts as feasible
 FEASIBLE_VIOLATION = 1e-7
@@ -119,12 +124,13 @@ def violation(problem: Problem, x: np.ndarray) -> float:
     return max(v) / max(1.0, float(np.abs(x).max(initial=0.0)))
 
 
-def _refuted(problem: Problem, sol: Solution, earlier: list[tuple[str, Solution]]) -> str:
-    """The label of an earlier feasible attempt whose objective beats ``sol``'s, or ""."""
+def _refuted(problem: Problem, sol: Solution, earlier: list[tuple[str, Solution]], tol: float) -> str:
+    """The label of an earlier feasible attempt whose objective beats ``sol``'s by more
+    than REFUTE_RELATIVE of it and more than ``tol``, or ""."""
+    margin = max(REFUTE_RELATIVE * sol.objective, tol)
     for label, other in earlier:
         x = problem.unknowns(other.forces_n)
-        if (violation(problem, x) <= FEASIBLE_VIOLATION
-                and other.objective < sol.objective * (1.0 - REFUTE_RELATIVE)):
+        if violation(problem, x) <= FEASIBLE_VIOLATION and other.objective < sol.objective - margin:
             return label
     return ""
 
@@ -151,7 +157,7 @@ def solve_with_fallback(
         seconds += sol.build_seconds + sol.solve_seconds
         tried.append(f"{attempt.label}: {sol.status}")
         if sol.ok:
-            beaten_by = _refuted(problem, sol, earlier)
+            beaten_by = _refuted(problem, sol, earlier, float(options.get("tol", DEFAULT_TOL)))
             if not beaten_by:
                 break
             # the back-end called optimal a point that a feasible earlier point beats
