@@ -20,6 +20,7 @@ A plugin that fails to import is listed with its error and refused, by name, whe
 
 from __future__ import annotations
 
+import dis
 import hashlib
 import importlib
 import importlib.metadata
@@ -353,11 +354,16 @@ def _references(o: Any) -> list[Any]:
     else:
         return []
     names: set[str] = set()
+    local_imports: list[tuple[types.ModuleType, set[str]]] = []
     while codes:
         c = codes.pop()
         names.update(c.co_names)
+        local_imports += _local_imports(c, str(glob.get("__package__") or ""))
         codes.extend(k for k in c.co_consts if isinstance(k, types.CodeType))
     refs, root = [], str(glob.get("__name__", "")).split(".")[0]
+    for module, attrs in local_imports:  # `from .x import f` inside a function
+        if module.__name__.split(".")[0] == root:
+            refs += [getattr(module, a) for a in sorted(attrs) if _is_code(getattr(module, a, None))]
     for n in sorted(names):
         ref = glob.get(n)
         if isinstance(ref, types.ModuleType):
@@ -367,6 +373,30 @@ def _references(o: Any) -> list[Any]:
         elif _is_code(ref):
             refs.append(ref)
     return refs
+
+
+def _local_imports(code: types.CodeType, package: str) -> list[tuple[types.ModuleType, set[str]]]:
+    """(module, names taken from it) of each ``from M import a, b`` in this code object
+    (imports inside a function, often there to break an import cycle); ``import M`` takes
+    every name the code uses of M, as a module global does."""
+    out, instructions = [], list(dis.get_instructions(code))
+    for k, ins in enumerate(instructions):
+        if ins.opname != "IMPORT_NAME":
+            continue
+        level = instructions[k - 2].argval if k >= 2 and instructions[k - 2].opname == "LOAD_CONST" else 0
+        try:
+            name = importlib.util.resolve_name("." * int(level or 0) + ins.argval, package) if level else ins.argval
+            module = sys.modules.get(name) or importlib.import_module(name)
+        except (ImportError, ValueError, TypeError):
+            continue
+        taken = set()  # the IMPORT_FROMs (each followed by its STORE) right after it
+        for i in instructions[k + 1:]:
+            if i.opname == "IMPORT_FROM":
+                taken.add(i.argval)
+            elif not i.opname.startswith("STORE_"):
+                break
+        out.append((module, taken or set(code.co_names)))
+    return out
 
 
 def _is_code(o: Any) -> bool:

@@ -264,3 +264,13 @@ def test_code_hashes_follow_module_attributes_and_compiled_kernels():
     sources = "".join(_closure_sources(ipm_.solve))
     assert "def scale(starts" in sources and "def nt_scaling(" in sources
     assert "def factor(self, values" in sources  # a class reached by name, as before
+
+
+def test_code_hashes_follow_imports_inside_functions():
+    """The built-in methods import the inference API inside a function (an import cycle
+    otherwise): the problem builder and the fallback chain they run must be in their key."""
+    from harness import methods
+    from harness.registry import _closure_sources
+
+    sources = "".join(_closure_sources(methods._eq12))
+    assert "def build_problem(" in sources and "def _refuted(" in sources and "def infer(" in sources
