@@ -354,31 +354,33 @@ def _references(o: Any) -> list[Any]:
     else:
         return []
     names: set[str] = set()
-    local_imports: list[tuple[types.ModuleType, set[str]]] = []
+    root = str(glob.get("__name__", "")).split(".")[0]
+    # (module of the same package, the names taken from it): `from .x import f` inside a
+    # function, and module.function through a module global
+    modules: list[tuple[types.ModuleType, set[str]]] = []
     while codes:
         c = codes.pop()
         names.update(c.co_names)
-        local_imports += _local_imports(c, str(glob.get("__package__") or ""))
+        modules += _local_imports(c, str(glob.get("__package__") or ""), root)
         codes.extend(k for k in c.co_consts if isinstance(k, types.CodeType))
-    refs, root = [], str(glob.get("__name__", "")).split(".")[0]
-    for module, attrs in local_imports:  # `from .x import f` inside a function
-        if module.__name__.split(".")[0] == root:
-            refs += [getattr(module, a) for a in sorted(attrs) if _is_code(getattr(module, a, None))]
+    refs = []
     for n in sorted(names):
         ref = glob.get(n)
         if isinstance(ref, types.ModuleType):
-            # module.function of the same package: the module's attributes this code names
             if ref.__name__.split(".")[0] == root:
-                refs += [getattr(ref, a) for a in sorted(names) if _is_code(getattr(ref, a, None))]
+                modules.append((ref, names))
         elif _is_code(ref):
             refs.append(ref)
+    for module, attrs in modules:
+        refs += [getattr(module, a) for a in sorted(attrs) if _is_code(getattr(module, a, None))]
     return refs
 
 
-def _local_imports(code: types.CodeType, package: str) -> list[tuple[types.ModuleType, set[str]]]:
+def _local_imports(code: types.CodeType, package: str, root: str) -> list[tuple[types.ModuleType, set[str]]]:
     """(module, names taken from it) of each ``from M import a, b`` in this code object
-    (imports inside a function, often there to break an import cycle); ``import M`` takes
-    every name the code uses of M, as a module global does."""
+    whose M is in the package ``root`` (imports inside a function, often there to break an
+    import cycle; others are not imported here); ``import M`` takes every name the code
+    uses of M, as a module global does."""
     out, instructions = [], list(dis.get_instructions(code))
     for k, ins in enumerate(instructions):
         if ins.opname != "IMPORT_NAME":
@@ -386,6 +388,8 @@ def _local_imports(code: types.CodeType, package: str) -> list[tuple[types.Modul
         level = instructions[k - 2].argval if k >= 2 and instructions[k - 2].opname == "LOAD_CONST" else 0
         try:
             name = importlib.util.resolve_name("." * int(level or 0) + ins.argval, package) if level else ins.argval
+            if name.split(".")[0] != root:
+                continue
             module = sys.modules.get(name) or importlib.import_module(name)
         except (ImportError, ValueError, TypeError):
             continue
