@@ -469,7 +469,7 @@ def _metric_contract(name: str, obj: Any, caps: dict[str, Any]) -> dict[str, Any
 
 
 def _method_contract(name: str, obj: Any, caps: dict[str, Any]) -> dict[str, Any]:
-    """method(measured: Dataset, settings: dict) -> MethodResult (see harness.methods)."""
+    """method(measured: Dataset, settings: dict) -> MethodResult (see harness.inference.methods)."""
     sig = _params(obj, name)
     positional = [p for p in sig.parameters.values() if p.kind in (p.POSITIONAL_ONLY, p.POSITIONAL_OR_KEYWORD)]
     if len(positional) < 2 and not any(p.kind == p.VAR_POSITIONAL for p in sig.parameters.values()):
@@ -495,11 +495,12 @@ def _reader_contract(name: str, obj: Any, caps: dict[str, Any]) -> dict[str, Any
     return caps
 
 
-METHODS = Registry("method", "harness.methods", _method_contract, builtins=("harness.methods",))
+METHODS = Registry("method", "harness.methods", _method_contract, builtins=("harness.inference.methods",))
 SOLVERS = Registry("solver", "harness.solvers", _solver_contract, builtins=("harness.inference.solvers",))
 PERTURBATIONS = Registry("perturbation", "harness.perturbations", _perturbation_contract,
-                         builtins=("harness.perturbations",))
-METRICS = Registry("metric", "harness.metrics", _metric_contract, builtins=("harness.metrics",))
-READERS = Registry("reader", "harness.readers", _reader_contract, builtins=("harness.readers",))
+                         builtins=("harness.data.perturbations",))
+METRICS = Registry("metric", "harness.metrics", _metric_contract, builtins=("harness.inference.metrics",))
+READERS = Registry("reader", "harness.readers", _reader_contract,
+                   builtins=("harness.io.readers", "harness.dem.stage_reader", "harness.measured.reader"))
 
 ALL = {"method": METHODS, "solver": SOLVERS, "perturbation": PERTURBATIONS, "metric": METRICS, "reader": READERS}

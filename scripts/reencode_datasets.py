@@ -3,7 +3,7 @@
     python3 scripts/reencode_datasets.py [DATASETS_DIR]
 
 Every dataset is read (``Dataset.load``) and saved again lean (``Dataset.save(lean=True)``:
-harness.parquet_files' encoding, the derivable columns left out) into a sibling folder,
+harness.data.parquet_files' encoding, the derivable columns left out) into a sibling folder,
 which is read back; every array must equal the original's as raw bytes (dtype, shape,
 NaN payloads), and wall names and meta must be equal, before the sibling replaces the
 dataset. Every thermo table (``thermo/*.parquet``) is rewritten the same way and must
@@ -24,7 +24,7 @@ from pathlib import Path
 
 import pandas as pd
 
-from harness.dataset import Dataset, bit_differences
+from harness.data.dataset import Dataset, bit_differences
 from harness.dem.history import THERMO_DIR, write_thermo
 
 

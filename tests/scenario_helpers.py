@@ -7,9 +7,9 @@ import time
 
 import numpy as np
 
-from harness.perturbations import apply_chain
-from harness.readers import load_dataset
-from harness.scenarios.point_result import PointResult
+from harness.data.perturbations import apply_chain
+from harness.io.readers import load_dataset
+from harness.sweep.point_result import PointResult
 
 
 def fake(point) -> PointResult:

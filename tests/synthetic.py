@@ -12,10 +12,10 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse as sp
 
-from harness.conventions import WALL
-from harness.dataset import Dataset
+from harness.data.conventions import WALL
+from harness.data.dataset import Dataset
 from harness.inference.problem import local_basis
-from harness.operators import build_operators, stresses_from_forces
+from harness.mechanics.operators import build_operators, stresses_from_forces
 
 WALL_NAMES = ("x-", "x+", "y-", "y+", "z-", "z+")
 WALL_NORMALS = np.array(  # into the packing

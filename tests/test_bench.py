@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 
 from harness import registry
-from harness.cli import main
+from harness.cli.main import main
 
 from .datafiles import small_dataset
 
@@ -81,7 +81,7 @@ def test_a_broken_plugin_is_named_and_the_suite_goes_on(tmp_path, suite, capsys)
     bad = tmp_path / "bad.py"
     bad.write_text(textwrap.dedent("""
         import numpy as np
-        from harness.methods import MethodResult
+        from harness.inference.methods import MethodResult
         def wrong_shape(measured, settings):
             return MethodResult(np.zeros((3, 3)))
         """))
@@ -101,7 +101,8 @@ def test_entry_point_plugins_are_listed(monkeypatch, capsys):
            importlib.metadata.EntryPoint("broken_ep_test", "no_such_plugin_module:fn", "harness.methods")]
     monkeypatch.syspath_prepend(str(PLUGIN.parents[1]))
     monkeypatch.setattr(registry, "_entry_points", lambda group: eps if group == "harness.methods" else [])
-    fresh = registry.Registry("method", "harness.methods", registry._method_contract, builtins=("harness.methods",))
+    fresh = registry.Registry("method", "harness.methods", registry._method_contract,
+                             builtins=("harness.inference.methods",))
     fresh._entries = {k: e for k, e in registry.METHODS._entries.items() if e.origin == "built-in"}
     monkeypatch.setattr(registry, "METHODS", fresh)
     monkeypatch.setitem(registry.ALL, "method", fresh)

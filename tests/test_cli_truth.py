@@ -12,14 +12,14 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from harness.cli import build_parser, main
-from harness.dataset_cli import resolve_dataset, shipped_datasets
+from harness.cli.main import build_parser, main
+from harness.cli.dataset import resolve_dataset, shipped_datasets
 from harness.dem import runner
 from harness.dem.batch import build_datasets
 from harness.dem.config import DemConfig
 from harness.errors import UserError
-from harness.figures.labels import require_label, value_text
-from harness.scenarios.spec import find_scenarios
+from harness.report.labels import require_label, value_text
+from harness.sweep.spec import find_scenarios
 
 from .datafiles import SMALL_CONFIG, SMALL_RUN
 
@@ -31,7 +31,7 @@ def small(tmp_path_factory) -> Path:
     """The 80-sphere LIGGGHTS stage assembled by the runner, saved where `harness dem run` keeps a stage."""
     with pytest.MonkeyPatch.context() as mp:
         mp.setattr(runner, "liggghts_version", lambda: "test")
-        (ds,), _, (reason,) = runner._assemble(SMALL_RUN, DemConfig(**SMALL_CONFIG))
+        (ds,), _, (reason,) = runner.assemble_run(SMALL_RUN, DemConfig(**SMALL_CONFIG))
     assert reason is None
     return ds.save(tmp_path_factory.mktemp("small") / "stage0")
 
@@ -134,7 +134,7 @@ def test_plotted_metrics_have_labels_and_legends_have_units():
 
 
 def test_four_panels_fill_a_two_by_two_grid():
-    from harness.figures.scenario_plots import _panels
+    from harness.report.scenario_plots import _panels
 
     fig, axes = _panels(4)
     assert len(axes) == 4 and len(fig.axes) == 4 and all(ax.get_visible() for ax in fig.axes)

@@ -12,12 +12,12 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from harness.cli import main
+from harness.cli.main import main
 from harness.errors import UserError
-from harness.scenarios.compare import compare_results, direction, floor
-from harness.scenarios.evaluate import PointResult
-from harness.scenarios.overrides import apply_overrides, parse_assignment
-from harness.scenarios.spec import load_scenario
+from harness.report.compare import compare_results, direction, floor
+from harness.sweep.evaluate import PointResult
+from harness.sweep.overrides import apply_overrides, parse_assignment
+from harness.sweep.spec import load_scenario
 
 from .datafiles import small_dataset
 

@@ -19,8 +19,8 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-from harness.atomic import KeyLock, atomic_folder, atomic_write_text
-from harness.dataset import Dataset, DatasetError
+from harness.files import KeyLock, atomic_folder, atomic_write_text
+from harness.data.dataset import Dataset, DatasetError
 
 from .datafiles import small_dataset
 from .test_scenarios import basic
@@ -94,7 +94,7 @@ def test_key_lock_is_exclusive_and_stale_locks_are_taken_over(tmp_path):
 # ---- harness run ---------------------------------------------------------------------------
 
 def _run_cmd(path: Path, cache: Path, results: Path, jobs: int = 1) -> list[str]:
-    return [sys.executable, "-m", "harness.cli", "run", str(path), "--cache-dir", str(cache), "--results-dir",
+    return [sys.executable, "-m", "harness.cli.main", "run", str(path), "--cache-dir", str(cache), "--results-dir",
             str(results), "--jobs", str(jobs), "--no-progress"]
 
 
@@ -188,7 +188,7 @@ def test_a_killed_dataset_build_leaves_nothing_half_written_and_resumes(tmp_path
 
 
 def test_the_point_cache_sweeps_old_temporaries_and_keeps_fresh_ones(tmp_path):
-    from harness.scenarios.cache import PointCache
+    from harness.sweep.cache import PointCache
 
     cache = PointCache(tmp_path)
     cache.put("ab12", {"ok": True})

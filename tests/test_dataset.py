@@ -6,9 +6,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from harness.dataset import Dataset, DatasetError
-from harness.dataset_cli import dataset_info
-from harness.operators import build_operators
+from harness.data.dataset import Dataset, DatasetError
+from harness.cli.dataset import dataset_info
+from harness.mechanics.operators import build_operators
 
 from .datafiles import small_dataset
 

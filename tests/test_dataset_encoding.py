@@ -1,7 +1,7 @@
 """The lean on-disk encoding is lossless, and a run's thermo table is shared by its stages.
 
 Lean files (``Dataset.save(lean=True)``, the shipped ground truth) leave out the contact
-normals, contact points and stresses; the reader derives them (harness.derived_columns)
+normals, contact points and stresses; the reader derives them (harness.data.derived_columns)
 and must give back every bit, and a file that has the columns keeps its own values.
 """
 
@@ -12,13 +12,13 @@ import pandas as pd
 import pyarrow.parquet as pq
 import pytest
 
-from harness.dataset import Dataset, bit_differences
-from harness.dataset_cli import SHIPPED, shipped_datasets
-from harness.dataset_schema import STRESS_COLUMNS
+from harness.data.dataset import Dataset, bit_differences
+from harness.cli.dataset import SHIPPED, shipped_datasets
+from harness.data.schema import STRESS_COLUMNS
 from harness.dem.history import thermo_of
-from harness.derived_columns import contact_stresses, derivable
-from harness.operators import stresses_from_forces
-from harness.parquet_files import write_parquet
+from harness.data.derived_columns import contact_stresses, derivable
+from harness.mechanics.operators import stresses_from_forces
+from harness.data.parquet_files import write_parquet
 
 from .datafiles import small_dataset
 

@@ -25,7 +25,7 @@ import pytest
 from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 
-from harness.dataset import Dataset
+from harness.data.dataset import Dataset
 from harness.errors import UserError
 from harness.inference import InferenceSettings, infer
 

@@ -18,8 +18,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from harness.dataset import Dataset, DatasetError
-from harness.dataset_schema import SCHEMA, STRESS_COLUMNS, schema_markdown
+from harness.data.dataset import Dataset, DatasetError
+from harness.data.schema import SCHEMA, STRESS_COLUMNS, schema_markdown
 from harness.errors import UserError
 from harness.measured.errors import MeasuredDataError
 from harness.measured.reader import read_measured
@@ -335,7 +335,7 @@ def test_readme_table_is_the_schema():
 
 def test_cli_stops_with_exit_2_and_solves_nothing(copy):
     edit(copy, "contacts", _set("contacts", "mu", 0, -1.0))
-    out = subprocess.run([sys.executable, "-m", "harness.cli", "infer", str(copy), "--json"], cwd=REPO,
+    out = subprocess.run([sys.executable, "-m", "harness.cli.main", "infer", str(copy), "--json"], cwd=REPO,
                          capture_output=True, text=True)
     assert out.returncode == 2, out.stderr
     assert "Traceback" not in out.stderr and out.stdout == ""
@@ -354,7 +354,7 @@ def test_measured_data_with_compression_positive_stresses_stop(tmp_path):
     with pytest.raises(MeasuredDataError, match=r"particles\.csv: the stresses are mostly tensile .*tension positive"
                                                 r".*negate s11 \.\.\. s12"):
         read_measured(folder)
-    out = subprocess.run([sys.executable, "-m", "harness.cli", "infer-measured", str(folder)], cwd=REPO,
+    out = subprocess.run([sys.executable, "-m", "harness.cli.main", "infer-measured", str(folder)], cwd=REPO,
                          capture_output=True, text=True)
     assert out.returncode == 2 and "tension positive" in out.stderr and "Traceback" not in out.stderr
 
@@ -369,7 +369,7 @@ def test_a_solve_that_explains_no_stress_names_the_convention():
     import dataclasses
 
     from harness.measured.workflow import run_measured
-    from harness.sign_convention import SignConventionError, vanishing_forces_problem
+    from harness.data.sign_convention import SignConventionError, vanishing_forces_problem
 
     data = read_measured(EXAMPLE)
     flipped = dataclasses.replace(data, dataset=data.dataset.replace(stress_pa=-data.dataset.stress_pa))
@@ -387,7 +387,7 @@ def test_a_partly_tensile_packing_loads_with_a_loud_warning(copy, caplog):
         for c in ("s11", "s22", "s33", "s23", "s13", "s12"):
             f.loc[some, c] = -f.loc[some, c]
     edit(copy, "particles", flip_some)
-    with caplog.at_level("WARNING", logger="harness.dataset_schema"):
+    with caplog.at_level("WARNING", logger="harness.data.schema"):
         Dataset.load(copy)
     assert re.search(r"particles\.parquet: many stresses are tensile \(s11 \+ s22 \+ s33 > 0 for \d+ of \d+ "
                      r"particles.*Check the sign convention", caplog.text), caplog.text
@@ -397,7 +397,7 @@ def test_a_tensile_mean_within_the_noise_is_only_warned_about():
     """Very noisy stresses of a compressed packing (A ~ 50) can show a tensile mean trace by
     chance: with the noise level known, that is a warning; without it, or far beyond the
     noise, the wrong sign stops the run."""
-    from harness.sign_convention import stress_sign_problem
+    from harness.data.sign_convention import stress_sign_problem
 
     rng = np.random.default_rng(5)
     n, sd = 591, 1.0e5                       # E = 1 GPa noise: sd E x 1e-4 per diagonal component

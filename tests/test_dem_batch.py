@@ -31,7 +31,7 @@ def test_another_physical_system_is_rebuilt(tmp_path):
 def test_left_out_datasets_are_recorded_until_built(tmp_path, monkeypatch, capsys):
     from types import SimpleNamespace
 
-    from harness.dataset_cli import _list
+    from harness.cli.dataset import _list
     from harness.dem import batch
 
     cfg = DemConfig(pressures_pa=(1e5, 1e6))
@@ -61,8 +61,8 @@ def _cache_run(cache_dir, cfg, shipped_name):
     """A finished run of ``cfg`` in the runner's cache, made of a shipped dataset (no LIGGGHTS)."""
     import shutil
 
-    from harness.dataset import Dataset
-    from harness.dataset_cli import SHIPPED
+    from harness.data.dataset import Dataset
+    from harness.cli.dataset import SHIPPED
     from harness.dem.history import thermo_of, write_thermo
     from harness.dem.runner import THERMO_FILE, run_key
 
@@ -103,7 +103,7 @@ def test_build_goes_through_the_executors(tmp_path, monkeypatch, executor):
     assert results["uniaxial_E1GPa_P0.1MPa"] == ["uniaxial_E1GPa_P0.1MPa"]
     assert results["triaxial_E1GPa_P0.1MPa"] == ["triaxial_E1GPa_P0.1MPa"]
     assert results["triaxial_E1GPa_P0.5MPa"][0].startswith("FAILED: DemRunError: ERROR: stand-in LIGGGHTS")
-    from harness.dataset import Dataset
+    from harness.data.dataset import Dataset
     from harness.dem.history import thermo_of
 
     built = Dataset.load(out / "triaxial_E1GPa_P0.1MPa")

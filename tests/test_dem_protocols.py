@@ -2,8 +2,8 @@
 
 import pandas as pd
 
-from harness.dataset_cli import SHIPPED
-from harness.dem.protocols import PROTOCOLS, collect, configs, protocol, run_study, shipped_baseline, write_report
+from harness.cli.dataset import SHIPPED
+from harness.analysis.dem_protocols import PROTOCOLS, collect, configs, protocol, run_study, shipped_baseline, write_report
 
 
 def test_protocols_are_config_fields_and_direct_skips_the_shared_first_stage():

@@ -156,7 +156,7 @@ def test_missing_binary_gives_install_hint(tmp_path, monkeypatch):
 
 
 def test_cli_help_for_every_command(capsys):
-    from harness.cli import main
+    from harness.cli.main import main
 
     for argv in (["--help"], ["dem", "run", "--help"], ["dataset", "info", "--help"], ["dataset", "list", "--help"]):
         with pytest.raises(SystemExit) as exit_:

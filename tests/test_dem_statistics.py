@@ -1,8 +1,8 @@
 """Table IV and Fig. 3 from the shipped datasets."""
 
 from harness.analysis.dem_statistics import fig03_curves, table04
-from harness.dem.protocols import PUBLISHED, paper_table_iv
-from harness.toml_files import read_toml
+from harness.analysis.dem_protocols import PUBLISHED, paper_table_iv
+from harness.files import read_toml
 
 
 def test_table04_stands_beside_the_papers_numbers():

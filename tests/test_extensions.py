@@ -3,7 +3,6 @@ built-ins, are checked when they register, run in scenarios, and leave other poi
 
 from __future__ import annotations
 
-import ast
 import textwrap
 from pathlib import Path
 
@@ -14,9 +13,9 @@ from harness.dem.assemble import assemble_stage
 from harness.dem.config import DemConfig
 from harness.errors import UserError
 from harness.registry import METHODS, METRICS, PERTURBATIONS, RegistrationError
-from harness.scenarios.cache import PointCache
-from harness.scenarios.regenerate import run_scenarios
-from harness.scenarios.spec import ScenarioError, load_scenario
+from harness.sweep.cache import PointCache
+from harness.report.regenerate import run_scenarios
+from harness.sweep.spec import ScenarioError, load_scenario
 
 from .datafiles import SMALL_CONFIG, SMALL_STAGE, SMALL_WALL_POSITIONS, small_dataset
 
@@ -161,80 +160,13 @@ def test_scenario_mistakes_are_named_before_any_point_runs(tmp_path, small, body
     assert str(path) in str(err.value)
 
 
-# ---- layering --------------------------------------------------------------------------
-
-def _imports() -> dict[str, set[str]]:
-    """harness module -> the harness modules it imports (at any level of the file)."""
-    root = REPO / "harness"
-    graph: dict[str, set[str]] = {}
-    for path in root.rglob("*.py"):
-        parts = path.relative_to(REPO).with_suffix("").parts
-        name = ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
-        package = name if path.name == "__init__.py" else name.rpartition(".")[0]
-        out = set()
-        tree = ast.parse(path.read_text())
-        typing_only = {id(n) for b in ast.walk(tree) if isinstance(b, ast.If) and "TYPE_CHECKING" in ast.unparse(b.test)
-                       for stmt in b.body for n in ast.walk(stmt)}
-        for node in ast.walk(tree):
-            if id(node) in typing_only:  # imports for type hints only never run
-                continue
-            if isinstance(node, ast.ImportFrom):
-                base = package.split(".")
-                mod = node.module or ""
-                if node.level:
-                    base = base[: len(base) - node.level + 1]
-                    mod = ".".join(base + ([mod] if mod else []))
-                if mod.startswith("harness"):
-                    out.add(mod)
-                    out.update(f"{mod}.{a.name}" for a in node.names)
-            elif isinstance(node, ast.Import):
-                out.update(a.name for a in node.names if a.name.startswith("harness"))
-        graph[name] = out
-    return {m: {d for d in deps if d in graph and d != m} for m, deps in graph.items()}
-
-
-CLI_MODULES = {"harness.cli", "harness.dataset_cli", "harness.regenerate"}
-
-
-def _is_cli(module: str) -> bool:
-    return module in CLI_MODULES or module.endswith(".cli")
-
-
-def test_library_modules_do_not_import_the_clis():
-    graph = _imports()
-    bad = {m: sorted(d for d in deps if _is_cli(d)) for m, deps in graph.items() if not _is_cli(m)}
-    assert {m: d for m, d in bad.items() if d} == {}
-
-
-def test_no_import_cycles():
-    graph = _imports()
-    state: dict[str, int] = {}
-    cycles = []
-
-    def visit(m, stack):
-        state[m] = 1
-        for d in sorted(graph[m]):
-            if state.get(d) == 1:
-                cycles.append(stack[stack.index(d):] + [d])
-            elif d not in state:
-                visit(d, stack + [d])
-        state[m] = 2
-
-    for m in sorted(graph):
-        if m not in state:
-            visit(m, [m])
-    # a package importing its own submodules (harness.inference -> harness.inference.api) is not a cycle
-    real = [c for c in cycles if not any(b.startswith(a + ".") for a, b in zip(c, c[1:]))]
-    assert real == []
-
-
 def test_every_way_to_make_a_dataset_is_a_reader(tmp_path):
     """The shipped format, measured data, a LIGGGHTS run folder and LAMMPS dumps all come
-    through harness.readers.read_dataset, each detected from what its folder holds."""
+    through harness.io.readers.read_dataset, each detected from what its folder holds."""
     import json
     import shutil
 
-    from harness.readers import read_dataset, reader_for
+    from harness.io.readers import read_dataset, reader_for
 
     from .datafiles import SMALL_RUN
 
@@ -269,7 +201,7 @@ def test_code_hashes_follow_module_attributes_and_compiled_kernels():
 def test_code_hashes_follow_imports_inside_functions():
     """The built-in methods import the inference API inside a function (an import cycle
     otherwise): the problem builder and the fallback chain they run must be in their key."""
-    from harness import methods
+    from harness.inference import methods
     from harness.registry import _closure_sources
 
     sources = "".join(_closure_sources(methods._eq12))

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from harness.dataset import Dataset
+from harness.data.dataset import Dataset
 from harness.inference import (InferenceError, InferenceSettings, build_problem, get_solver, infer,
                                solve)
 from harness.inference.solvers import SolverNotAvailable
@@ -49,7 +49,7 @@ def test_exact_stresses_recover_ground_truth(packing, kw):
     reason="no datasets/*/ shipped yet"))], ids=lambda p: getattr(p, "name", "none"))
 def test_exact_recovery_on_shipped_datasets(folder):
     ds = Dataset.load(folder)
-    from harness.operators import stresses_from_forces
+    from harness.mechanics.operators import stresses_from_forces
 
     ds = ds.replace(stress_pa=stresses_from_forces(ds, ds.force_n))  # exact stresses
     pb = build_problem(ds)
@@ -67,7 +67,7 @@ def test_exact_recovery_on_shipped_datasets(folder):
 def test_exact_stresses_do_not_pin_an_underdetermined_packing():
     # at P/E = 0.05 the triaxial packing has 8.8 contacts per particle: 7609 unknowns for
     # 7092 equations. Another force set satisfies every equation as well as f_GT does.
-    from harness.operators import stresses_from_forces
+    from harness.mechanics.operators import stresses_from_forces
 
     ds = Dataset.load(REPO / "datasets" / "triaxial_E1GPa_P50MPa")
     ds = ds.replace(stress_pa=stresses_from_forces(ds, ds.force_n))
@@ -83,7 +83,7 @@ def test_exact_stresses_do_not_pin_an_underdetermined_packing():
 
 @pytest.mark.skipif(not (REPO / "datasets" / "triaxial_E1GPa_P50MPa").is_dir(), reason="dataset not shipped")
 def test_cli_warns_when_the_forces_are_not_pinned(capsys):
-    from harness.cli import main
+    from harness.cli.main import main
 
     main(["infer", "triaxial_E1GPa_P50MPa", "--json", "--tol", "1e-7"])
     captured = capsys.readouterr()
@@ -104,7 +104,7 @@ def test_frictionless_contacts_carry_only_a_normal_force(packing):
 
 def test_noisy_solution_respects_the_cones(packing):
     rng = np.random.default_rng(0)
-    from harness.perturbations import add_stress_noise
+    from harness.data.perturbations import add_stress_noise
 
     res = infer(add_stress_noise(packing, 1.0, rng))
     f, n = res.forces_n, packing.contact_normal
@@ -151,7 +151,7 @@ def test_unknown_solver_is_a_clear_error(packing):
 
 
 def test_cli_json_and_csv(packing, tmp_path, capsys):
-    from harness.cli import main
+    from harness.cli.main import main
 
     folder = packing.save(tmp_path / "ds")
     out = tmp_path / "f.csv"
@@ -175,7 +175,7 @@ def test_cli_json_and_csv(packing, tmp_path, capsys):
 
 @pytest.mark.skipif(not (REPO / "datasets" / "uniaxial_E1GPa_P0.1MPa").is_dir(), reason="dataset not shipped")
 def test_cli_takes_a_shipped_dataset_name(capsys):
-    from harness.cli import main
+    from harness.cli.main import main
 
     assert main(["infer", "uniaxial_E1GPa_P0.1MPa", "--json"]) == 0
     report = json.loads(capsys.readouterr().out)
@@ -203,7 +203,7 @@ def test_exact_recovery_on_real_liggghts_packing(small_liggghts):
 
 @pytest.mark.parametrize("transform", ["change_length_unit", "shift_origin"])
 def test_real_packing_invariance_with_perturbation_steps(small_liggghts, transform):
-    import harness.perturbations as pert
+    import harness.data.perturbations as pert
 
     noisy = pert.add_stress_noise(small_liggghts, 1.0, np.random.default_rng(5))
     base = infer(noisy)

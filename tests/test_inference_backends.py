@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from harness.inference import InferenceSettings, build_problem, infer, solve
-from harness.perturbations import add_stress_noise
+from harness.data.perturbations import add_stress_noise
 
 from .synthetic import lattice_packing
 
@@ -56,7 +56,7 @@ def test_clarabel_and_cvxpy_agree_on_literal_form(noisy):
     assert prob.status == "optimal"
     theirs = pb.objective_value(x)
     assert abs(ours.objective - theirs) <= 1e-6 * theirs
-    from harness.metrics import force_errors
+    from harness.inference.metrics import force_errors
 
     ea = force_errors(ours.forces_n, noisy.force_n, noisy.contact_normal)
     eb = force_errors(pb.forces(x), noisy.force_n, noisy.contact_normal)
@@ -94,7 +94,7 @@ def origin_form(pb, ds):
 
     import scipy.sparse as sp
 
-    from harness.operators import build_operators
+    from harness.mechanics.operators import build_operators
 
     ops = build_operators(ds, lever="origin", kappa="unit")
     L = pb.length_scale_m
@@ -121,7 +121,7 @@ def test_method1_centred_form_has_the_origin_forms_optimum(noisy):
 def test_method1_survives_an_origin_shift(noisy):
     """The -1 km shift that stopped the origin form with a numerical error: the centred
     form solves it to the unshifted optimum."""
-    from harness.perturbations import shift_origin
+    from harness.data.perturbations import shift_origin
 
     base = solve(build_problem(noisy, method=1))
     moved_ds = shift_origin(noisy, (-1000.0, -1000.0, -1000.0))

@@ -9,9 +9,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from harness.dataset import Dataset
+from harness.data.dataset import Dataset
 from harness.inference import InferenceSettings, infer
-from harness.perturbations import add_stress_noise
+from harness.data.perturbations import add_stress_noise
 
 from .synthetic import lattice_packing
 

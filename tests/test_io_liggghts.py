@@ -136,7 +136,7 @@ def test_missing_file_names_the_path(tmp_path):
 
 def test_small_stage_assembles_into_a_static_packing():
     from harness.dem.assemble import atom_force_mismatch
-    from harness.equilibrium import equilibrium_report
+    from harness.mechanics.equilibrium import equilibrium_report
 
     ds = assemble_stage(SMALL_STAGE, DemConfig(**SMALL_CONFIG), SMALL_WALL_POSITIONS, {})
     assert ds.n_particles == 80

@@ -10,11 +10,11 @@ import pytest
 from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
-from harness.dataset import Dataset
+from harness.data.dataset import Dataset
 from harness.inference import InferenceSettings, build_problem, infer, solve
 from harness.inference.attempts import solve_with_fallback
 from harness.inference.solvers import auto, cones, ipm_
-from harness.perturbations import add_stress_noise
+from harness.data.perturbations import add_stress_noise
 
 pytestmark = pytest.mark.skipif(not auto.mkl_available(), reason="MKL (pip install mkl) is not installed")
 
@@ -244,7 +244,7 @@ def test_a_degenerate_exact_problem_is_solved(monkeypatch):
     """Fig. 10's triaxial point at n_p = 0.8 (exact stresses: the optimum is 0, every cone at
     its apex): rounding made one late normal matrix indefinite, and the ipm stopped at
     numerical_error until a factorisation that fails was retried with a larger shift."""
-    from harness.perturbations import apply_chain
+    from harness.data.perturbations import apply_chain
 
     exact = Dataset.load(PACKING.parent / "triaxial_E1GPa_P0.1MPa")
     pb = build_problem(apply_chain(exact, [("missing_stresses", {"n_p": 0.8})], 2022, 3))

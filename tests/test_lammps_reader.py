@@ -13,13 +13,13 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from harness.dataset import Dataset
+from harness.data.dataset import Dataset
 from harness.dem.runner import GLOBAL_TOL, PARTICLE_TOL
-from harness.equilibrium import equilibrium_report
+from harness.mechanics.equilibrium import equilibrium_report
 from harness.inference import build_problem, infer
 from harness.io.lammps import LammpsInputError, read_lammps
 from harness.io.liggghts_dump import DumpFormatError, read_last_frame
-from harness.readers import read_dataset, reader_for
+from harness.io.readers import read_dataset, reader_for
 from harness.registry import READERS
 
 from .datafiles import DATA
@@ -121,7 +121,7 @@ def test_read_through_the_reader_interface_and_exact_recovery(ds):
 def test_registered_perturbations_run_on_it(ds):
     """The LAMMPS dataset goes through named perturbation steps like a LIGGGHTS one; a change
     of length unit leaves the noisy inference unchanged (the method-3 invariance)."""
-    from harness.perturbations import apply_chain
+    from harness.data.perturbations import apply_chain
 
     noisy = apply_chain(ds, [("stress_noise", {"scale": 1.0})], seed=3)
     base = infer(noisy, truth=ds)

@@ -7,7 +7,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from harness.cli import main
+from harness.cli.main import main
 from harness.measured import MeasuredDataError, read_measured
 
 EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "measured_example"

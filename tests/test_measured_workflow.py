@@ -8,13 +8,13 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from harness.cli import main
+from harness.cli.main import main
 from harness.inference import InferenceSettings, infer
 from harness.measured import export_measured, read_measured
 from harness.measured.estimate import monte_carlo, stress_amplitude
 from harness.measured.regression import fit_from_points
 from harness.measured.workflow import run_measured
-from harness.perturbations import add_stress_noise, drop_stresses
+from harness.data.perturbations import add_stress_noise, drop_stresses
 
 from .datafiles import small_dataset
 
@@ -129,7 +129,7 @@ def test_recovered_stresses_match_K_st_f(noisy):
                                          "friction_particle_wall": 0.0}}, "inline")
     res = run_measured(MeasuredData(md_like, cfg, np.arange(noisy.n_contacts).astype(str), Path(".")),
                        replicates=0, regression=None)
-    from harness.operators import stresses_from_forces
+    from harness.mechanics.operators import stresses_from_forces
 
     np.testing.assert_allclose(res.inference.stress_pa, stresses_from_forces(noisy, res.forces_n))
     assert res.summary()["f_e_montecarlo"] is None and res.A > 0
@@ -160,7 +160,7 @@ def test_validation_grid_mode_on_a_tiny_grid(tmp_path, small):
 def test_export_of_deep_overlaps_reads_back(tmp_path):
     # at 50 MPa and E = 1 GPa a wall contact point sits 0.62 radii inside its sphere,
     # beyond the reader's default tolerance: the export writes a tolerance that covers it
-    from harness.dataset import Dataset
+    from harness.data.dataset import Dataset
     from harness.measured.config import DEFAULT_POINT_TOLERANCE
     from harness.measured.export import export_measured
     from harness.measured.reader import read_measured

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from harness.metrics import (angle_errors_deg, force_errors, force_errors_by_class,
+from harness.inference.metrics import (angle_errors_deg, force_errors, force_errors_by_class,
                              magnitude_errors, normalised_errors, spurious_forces, stress_errors)
 
 N = np.array([[0, 0, 1.0], [1, 0, 0], [0, 1, 0], [0, 0, 1]])
@@ -88,7 +88,7 @@ def test_zeroed_contacts_leave_theta_e_and_are_counted():
 
 
 def test_directed_angle_errors_are_nan_without_direction():
-    from harness.metrics import directed_angle_errors_deg
+    from harness.inference.metrics import directed_angle_errors_deg
 
     g = np.array([[0, 0, 1.0], [0, 0, 1.0], [1e-12, 0, 0]])
     f = np.array([[0, 1.0, 0], [0, 0, 1e-9], [0, 0, 1.0]])

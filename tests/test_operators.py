@@ -7,9 +7,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from harness.conventions import VOIGT_INDEX, WALL
-from harness.dataset import Dataset
-from harness.operators import build_operators, stresses_from_forces
+from harness.data.conventions import VOIGT_INDEX, WALL
+from harness.data.dataset import Dataset
+from harness.mechanics.operators import build_operators, stresses_from_forces
 
 from .synthetic import lattice_packing
 
@@ -111,7 +111,7 @@ def test_uniform_stress_on_a_closed_particle():
         contact_friction=np.full(k, 0.4), force_n=f, wall_name=("w",),
         wall_normal=np.array([[0, 0, 1.0]]), wall_point_m=np.zeros((1, 3)),
     )
-    from harness.conventions import tensor_to_voigt
+    from harness.data.conventions import tensor_to_voigt
 
     stress = stresses_from_forces(ds, f)[0]
     np.testing.assert_allclose(stress, tensor_to_voigt(sigma), rtol=0, atol=2e-3 * np.abs(sigma).max())

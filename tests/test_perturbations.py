@@ -7,7 +7,7 @@ from hypothesis import HealthCheck, given, settings, strategies as st
 from harness.dem.assemble import assemble_stage
 from harness.dem.config import DemConfig
 from harness.errors import UserError
-from harness.perturbations import (add_stress_noise, add_virtual_contacts, apply_chain, change_length_unit,
+from harness.data.perturbations import (add_stress_noise, add_virtual_contacts, apply_chain, change_length_unit,
                                    drop_contacts, drop_stresses, shift_origin, stress_noise_sd)
 
 from .datafiles import SMALL_CONFIG, SMALL_STAGE, SMALL_WALL_POSITIONS

@@ -10,7 +10,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from harness.scenarios.published import (COLUMNS, PUBLISHED_FILE, VERDICTS, comparison_frame, fit_readings,
+from harness.report.published import (COLUMNS, PUBLISHED_FILE, VERDICTS, comparison_frame, fit_readings,
                                          load_published, tolerance, verdict, write_comparison)
 
 SCENARIOS = Path(__file__).resolve().parents[1] / "scenarios"

@@ -14,13 +14,13 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-from harness.scenarios import cache as cache_mod
-from harness.scenarios.cache import PointCache, key_material, point_key
-from harness.scenarios.compare import compare_results
-from harness.scenarios.regenerate import run_scenarios
-from harness.scenarios.report import write_report
+from harness.sweep import cache as cache_mod
+from harness.sweep.cache import PointCache, key_material, point_key
+from harness.report.compare import compare_results
+from harness.report.regenerate import run_scenarios
+from harness.report.readme import write_report
 from harness.errors import UserError
-from harness.scenarios.spec import ScenarioError, expand, load_scenario
+from harness.sweep.spec import ScenarioError, expand, load_scenario
 
 from .datafiles import small_dataset
 
@@ -207,7 +207,7 @@ def test_a_failing_point_does_not_stop_the_sweep(tmp_path, small_dir):
     tidy = pd.read_csv(tmp_path / "results" / "basic" / "tidy.csv")
     assert tidy["ok"].sum() == 4 and (tidy.loc[~tidy["ok"], "x"] == 1.0).all()
     assert len(list((tmp_path / "cache").rglob("*.json"))) == 4  # failures are not cached
-    code = subprocess.run([sys.executable, "-m", "harness.cli", "run", str(s.path), "--cache-dir",
+    code = subprocess.run([sys.executable, "-m", "harness.cli.main", "run", str(s.path), "--cache-dir",
                            str(tmp_path / "cache"), "--results-dir", str(tmp_path / "r2"), "--no-progress",
                            "--executor", "serial"], cwd=REPO, capture_output=True, text=True)
     assert code.returncode == 1 and "this point fails on purpose" in code.stderr and "x=1.0" in code.stderr
@@ -217,7 +217,7 @@ def test_killed_run_loses_no_finished_point(tmp_path, small_dir):
     path = basic(tmp_path, small_dir, replicates=4, xs="[0.5, 1.0, 1.5, 2.0]", sleep=0.25)  # 16 points
     cache = tmp_path / "cache"
     env = {**os.environ, "HARNESS_TEST_LOG": str(tmp_path / "first.log")}
-    cmd = [sys.executable, "-m", "harness.cli", "run", str(path), "--cache-dir", str(cache), "--results-dir",
+    cmd = [sys.executable, "-m", "harness.cli.main", "run", str(path), "--cache-dir", str(cache), "--results-dir",
            str(tmp_path / "results"), "--jobs", "2", "--no-progress"]
     proc = subprocess.Popen(cmd, cwd=REPO, env=env, start_new_session=True, stdout=subprocess.DEVNULL,
                             stderr=subprocess.DEVNULL)
@@ -261,7 +261,7 @@ def test_compare_flags_drift_beyond_spread(tmp_path, small_dir):
     cmp = compare_results(tmp_path / "base", tmp_path / "fresh", ["basic"])
     assert [(m.metric, m.verdict) for m in cmp.moves] == [("f_e", "worse")] and "x=1.0" in cmp.moves[0].cell
     assert len(cmp.missing) == 1 and "x=2.0" in cmp.missing[0]
-    out = subprocess.run([sys.executable, "-m", "harness.cli", "compare", "--baseline", str(tmp_path / "base"),
+    out = subprocess.run([sys.executable, "-m", "harness.cli.main", "compare", "--baseline", str(tmp_path / "base"),
                           "--fresh", str(tmp_path / "fresh")], cwd=REPO, capture_output=True, text=True)
     assert out.returncode == 1 and "worse   basic [x=1.0" in out.stdout
 
@@ -348,7 +348,7 @@ def test_cells_whose_dataset_is_missing_are_left_out_and_reported(tmp_path, smal
 def test_a_check_with_nothing_to_compare_is_not_tested():
     from types import SimpleNamespace
 
-    from harness.scenarios.outputs import evaluate_checks
+    from harness.report.outputs import evaluate_checks
 
     flat = {"metric": "f_e", "vs": "packing", "trend": "flat", "ref": "591 spheres"}
     rising = {"metric": "f_e", "vs": "P", "trend": "increasing"}
@@ -362,14 +362,14 @@ def test_a_check_with_nothing_to_compare_is_not_tested():
 def test_an_evaluator_that_infers_has_its_back_end_and_problem_code_in_the_key():
     """The readings evaluator picks its back-end by name at run time: the key must still
     change with that back-end's code and with the problem builder it calls."""
-    from harness.analysis.paper_readings import evaluate_reading
+    from harness.evaluators.paper_readings import evaluate_reading
     from harness.registry import SOLVERS, _closure_sources
-    from harness.scenarios.cache import code_material
+    from harness.sweep.cache import code_material
     import dataclasses
 
     s = load_scenario(Path(__file__).parents[1] / "scenarios" / "study_table09_readings.toml")
     p = expand(s, resolve=lambda name: name)[0]
-    assert p.evaluator == "harness.analysis.paper_readings:evaluate_reading"
+    assert p.evaluator == "harness.evaluators.paper_readings:evaluate_reading"
     code = code_material(p, dict(sorted(p.inference.items())))
     assert code["solver"] == SOLVERS.get(p.inference.get("solver", "auto")).code_hash
     clarabel = dict(p.inference, solver="clarabel")

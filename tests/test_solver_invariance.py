@@ -21,9 +21,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from harness.dataset import Dataset
+from harness.data.dataset import Dataset
 from harness.inference import InferenceSettings, infer
-from harness.perturbations import add_stress_noise
+from harness.data.perturbations import add_stress_noise
 
 #: a shipped dataset (its absence is an error, not a skip)
 PACKING = Path(__file__).parents[1] / "datasets" / "uniaxial_E1GPa_P0.1MPa"
@@ -43,7 +43,7 @@ SETUPS = {
 
 
 def reported_metrics(result) -> dict[str, float]:
-    """Every metric infer() reports: each registered metric (harness.metrics), by name."""
+    """Every metric infer() reports: each registered metric (harness.inference.metrics), by name."""
     return dict(result.metrics)
 
 

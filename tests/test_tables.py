@@ -8,9 +8,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from harness.scenarios.outputs import aggregate_frame, cell_text, pivot_markdown
-from harness.scenarios.published import load_published, pivot_published
-from harness.scenarios.spec import expand, load_scenario, parse_scenario
+from harness.report.outputs import aggregate_frame, cell_text, pivot_markdown
+from harness.report.published import load_published, pivot_published
+from harness.sweep.spec import expand, load_scenario, parse_scenario
 
 SCENARIOS = Path(__file__).resolve().parents[1] / "scenarios"
 PUBLISHED = load_published()
@@ -146,20 +146,20 @@ def small(tmp_path_factory):
 
 
 def _reading_point(small: str, reading: str, n_c: float = 0.05):
-    from harness.scenarios.spec import Point
+    from harness.sweep.spec import Point
 
     chain = (("stress_noise", {"scale": 1.0}), ("missing_stresses", {"n_p": 0.5}), ("missing_contacts", {"n_c": n_c}))
     return Point(scenario="readings", labels={}, dataset=small, chain=chain,
                  inference={"method": 3, "norm": 2, "lam": 1.0, "reading": reading}, seed=7, replicate=0,
-                 evaluator="harness.analysis.paper_readings:evaluate_reading")
+                 evaluator="harness.evaluators.paper_readings:evaluate_reading")
 
 
 def test_readings_find_the_deleted_contacts_and_agree_with_the_default_evaluator(small):
     from dataclasses import replace
 
-    from harness.analysis.paper_readings import deleted_contacts, evaluate_reading, load_dataset
-    from harness.perturbations import apply_chain
-    from harness.scenarios.evaluate import run_point
+    from harness.evaluators.paper_readings import deleted_contacts, evaluate_reading, load_dataset
+    from harness.data.perturbations import apply_chain
+    from harness.sweep.evaluate import run_point
 
     point = _reading_point(small, "spec")
     exact = load_dataset(small)
@@ -175,7 +175,7 @@ def test_readings_find_the_deleted_contacts_and_agree_with_the_default_evaluator
 
 
 def test_unknown_reading_is_a_user_error(small):
-    from harness.analysis.paper_readings import evaluate_reading
+    from harness.evaluators.paper_readings import evaluate_reading
     from harness.errors import UserError
 
     with pytest.raises(UserError, match="unknown reading 'typo'"):

@@ -14,7 +14,7 @@ import numpy as np
 from harness.dem.assemble import assemble_stage
 from harness.dem.config import DemConfig
 from harness.measured import export_measured
-from harness.perturbations import add_stress_noise, drop_stresses
+from harness.data.perturbations import add_stress_noise, drop_stresses
 
 ROOT = Path(__file__).resolve().parents[2]
 STAGE = ROOT / "tests" / "data" / "small_uniaxial" / "stage0"

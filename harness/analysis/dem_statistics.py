@@ -16,12 +16,12 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from ..conventions import von_mises
-from ..dataset import Dataset
-from ..readers import SHIPPED
+from ..data.conventions import von_mises
+from ..data.dataset import Dataset
+from ..io.readers import SHIPPED
 from ..dem.history import thermo_of
-from ..dem.protocols import TABLE_IV, paper_table_iv
-from ..equilibrium import COORDINATION_DEFINITION, contacts_per_particle
+from .dem_protocols import TABLE_IV, paper_table_iv
+from ..mechanics.equilibrium import COORDINATION_DEFINITION, contacts_per_particle
 from ..errors import UserError
 from ..provenance import provenance
 

@@ -18,7 +18,7 @@ import numpy as np
 import pandas as pd
 
 from ..errors import UserError
-from ..metrics import metric_info
+from ..inference.metrics import metric_info
 
 #: what a scorecard reports per cell (means over the optimal points of the cell)
 SCORE_METRICS = ("f_e", "theta_e_deg", "zeroed_fraction", "f_e_strong2", "sigma_e_33")

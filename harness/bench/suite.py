@@ -26,10 +26,11 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import UserError
-from ..toml_files import read_toml
-from ..scenarios.spec import Point, Scenario, ScenarioError, parse_scenario
+from ..files import read_toml
+from ..paths import DEFAULT_SCENARIOS
+from ..sweep.spec import Point, Scenario, ScenarioError, parse_scenario
 
-SUITES = Path(__file__).resolve().parents[2] / "scenarios" / "suites"
+SUITES = DEFAULT_SCENARIOS / "suites"
 _KEYS = {"title", "version", "description", "seed", "replicates", "datasets", "reference", "errors", "plugins"}
 _METHOD = re.compile(r"^\s*(?P<name>[^()]+?)\s*(?:\((?P<args>.*)\))?\s*$")
 
@@ -109,7 +110,7 @@ def _datasets(patterns: list[str], path: Path) -> list[str]:
     """Dataset names and paths; a pattern with * or ? matches the shipped dataset names."""
     from fnmatch import fnmatch
 
-    from ..readers import SHIPPED
+    from ..io.readers import SHIPPED
 
     shipped = sorted(p.name for p in SHIPPED.iterdir() if (p / "dataset.json").is_file())
     out: list[str] = []
@@ -139,6 +140,6 @@ def suite_scenario(suite: Suite, methods: list[MethodSpec]) -> Scenario:
 
 
 def points(scenario: Scenario) -> list[Point]:
-    from ..scenarios.spec import expand
+    from ..sweep.spec import expand
 
     return expand(scenario)

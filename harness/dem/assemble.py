@@ -15,8 +15,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ..dataset import Dataset, positions_in
-from ..derived_columns import pair_normals, pair_points, wall_points
+from ..data.dataset import Dataset, positions_in
+from ..data.derived_columns import pair_normals, pair_points, wall_points
 from ..io.frame_dataset import PairContacts, WallContacts, frame_dataset
 from ..io.frame_dataset import atom_force_mismatch as frame_atom_force_mismatch
 from ..io.liggghts_dump import DumpFormatError, DumpFrame, read_last_frame

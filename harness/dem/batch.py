@@ -7,10 +7,10 @@ import json
 import logging
 from pathlib import Path
 
-from ..atomic import atomic_write_bytes, atomic_write_text
+from ..files import atomic_write_bytes, atomic_write_text
 from ..errors import UserError
-from ..scenarios.executors import execute
-from ..toml_files import read_toml
+from ..workers import execute
+from ..files import read_toml
 from .config import DemConfig
 from .deck import TEMPLATE_DIR
 from .history import THERMO_DIR

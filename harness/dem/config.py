@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import UserError
-from ..toml_files import read_toml
+from ..files import read_toml
 
 GEOMETRIES = ("uniaxial", "triaxial")
 

@@ -10,9 +10,9 @@ import string
 from dataclasses import dataclass
 from pathlib import Path
 
+from ..paths import TEMPLATE_DIR
 from .config import DemConfig
 
-TEMPLATE_DIR = Path(__file__).resolve().parents[2] / "liggghts_inputs"
 DECK_NAME = "in.compress"
 #: walls in the order of the wall/gran meshes list (the mesh index of wall dumps)
 WALLS = ("xlo", "xhi", "ylo", "yhi", "zlo", "zhi")

@@ -15,7 +15,7 @@ from pathlib import Path
 import pandas as pd
 
 from ..errors import UserError
-from ..parquet_files import write_parquet
+from ..data.parquet_files import write_parquet
 
 THERMO_DIR = "thermo"
 #: the per-stage gzipped CSV of datasets written before the table was shared by a run

@@ -21,9 +21,9 @@ from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
 
-from ..atomic import atomic_write_text
-from ..dataset import Dataset
-from ..equilibrium import equilibrium_report
+from ..files import atomic_write_text
+from ..data.dataset import Dataset
+from ..mechanics.equilibrium import equilibrium_report
 from ..errors import UserError
 from ..io.liggghts_log import read_markers, read_thermo
 from ..provenance import provenance
@@ -171,7 +171,7 @@ def run_attempt(cfg: DemConfig, run_dir: Path, *, n_procs: int = 1, timeout_s: f
         shutil.rmtree(run_dir)
     render(cfg, run_dir)
     _run_liggghts(run_dir, cfg, n_procs=n_procs, timeout_s=timeout_s, progress=progress)
-    return _assemble(run_dir, cfg)
+    return assemble_run(run_dir, cfg)
 
 
 def _command(n_procs: int) -> list[str]:
@@ -246,7 +246,7 @@ class _progress_bar:
         self.bar.close()
 
 
-def _assemble(run_dir: Path, cfg: DemConfig) -> tuple[list[Dataset], list[dict], list[str | None]]:
+def assemble_run(run_dir: Path, cfg: DemConfig) -> tuple[list[Dataset], list[dict], list[str | None]]:
     """Datasets, equilibrium figures and rejection reason (None = accepted) of every dumped stage."""
     markers = read_markers(run_dir / "screen.log")
     inserted = next((int(m[1]) for m in markers if m[0] == "INSERTED"), 0)

@@ -8,10 +8,10 @@ from typing import Any
 
 import numpy as np
 
-from ..dataset import Dataset
+from ..data.dataset import Dataset
 from ..errors import UserError
-from ..metrics import Evaluation, ForceErrors, force_errors, measure
-from ..operators import stresses_from_forces
+from .metrics import Evaluation, ForceErrors, force_errors, measure
+from ..mechanics.operators import stresses_from_forces
 from .problem import Cone, Objective, build_problem
 from .solution import InferenceError, Solution
 from .attempts import solve_with_fallback
@@ -47,7 +47,7 @@ class InferenceSettings:
 class InferenceResult:
     """Inferred forces with the solve report and, when a ground truth is known, errors.
 
-    ``evaluation``: the metrics' view of this result (harness.metrics.Evaluation), None
+    ``evaluation``: the metrics' view of this result (harness.inference.metrics.Evaluation), None
     when there is no ground truth; ``metrics``: every registered metric by name."""
 
     settings: InferenceSettings

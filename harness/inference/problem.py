@@ -15,9 +15,9 @@ from typing import Literal
 import numpy as np
 import scipy.sparse as sp
 
-from ..conventions import tangent_frames
-from ..dataset import Dataset
-from ..operators import Operators, build_operators
+from ..data.conventions import tangent_frames
+from ..data.dataset import Dataset
+from ..mechanics.operators import Operators, build_operators
 
 log = logging.getLogger(__name__)
 

@@ -12,9 +12,9 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ..conventions import WALL
-from ..dataset import Dataset
-from ..operators import stresses_from_forces
+from ..data.conventions import WALL
+from ..data.dataset import Dataset
+from ..mechanics.operators import stresses_from_forces
 
 
 class PairContacts(NamedTuple):

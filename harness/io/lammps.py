@@ -37,11 +37,11 @@ from typing import Any
 
 import numpy as np
 
-from ..dataset import Dataset
-from ..equilibrium import equilibrium_report
+from ..data.dataset import Dataset
+from ..mechanics.equilibrium import equilibrium_report
 from ..errors import UserError
-from ..table_checks import did_you_mean, positions_in
-from ..toml_files import read_toml
+from ..data.table_checks import did_you_mean, positions_in
+from ..files import read_toml
 from .frame_dataset import PairContacts, WallContacts, atom_force_mismatch, frame_dataset
 from .liggghts_dump import DumpFormatError, DumpFrame, read_last_frame
 

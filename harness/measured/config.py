@@ -13,8 +13,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from ..perturbations import NOISE_DIAGONAL, NOISE_OFF_DIAGONAL
-from ..toml_files import read_toml
+from ..data.perturbations import NOISE_DIAGONAL, NOISE_OFF_DIAGONAL
+from ..files import read_toml
 from .errors import MeasuredConfigError, did_you_mean
 from .units import parse_quantity, unit_factor
 

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from ..errors import UserError
-from ..table_checks import did_you_mean
+from ..data.table_checks import did_you_mean
 
 __all__ = ["MeasuredConfigError", "MeasuredDataError", "did_you_mean"]
 

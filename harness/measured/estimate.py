@@ -18,9 +18,9 @@ from typing import Any
 
 import numpy as np
 
-from ..dataset import Dataset
-from ..metrics import FORCE_CLASSES, directed_angle_errors_deg
-from ..operators import stresses_from_forces
+from ..data.dataset import Dataset
+from ..inference.metrics import FORCE_CLASSES, directed_angle_errors_deg
+from ..mechanics.operators import stresses_from_forces
 
 log = logging.getLogger(__name__)
 

@@ -12,8 +12,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from ..dataset import STRESS_COLUMNS, Dataset
-from ..perturbations import NOISE_DIAGONAL, NOISE_OFF_DIAGONAL
+from ..data.dataset import STRESS_COLUMNS, Dataset
+from ..data.perturbations import NOISE_DIAGONAL, NOISE_OFF_DIAGONAL
 from .config import CONFIG_NAME, DEFAULT_POINT_TOLERANCE, MeasuredConfig, config_toml
 from .errors import MeasuredDataError
 from .reader import FORMATS, surface_gaps

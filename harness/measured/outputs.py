@@ -10,9 +10,9 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from ..dataset import STRESS_COLUMNS
+from ..data.dataset import STRESS_COLUMNS
 from .workflow import MeasuredResult
-from ..jsonable import jsonable
+from ..files import jsonable
 
 #: force-class bin edges in units of the mean inferred force magnitude
 CLASS_EDGES = (0.0, 0.5, 1.0, 1.5, 2.0, 3.0, np.inf)

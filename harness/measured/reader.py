@@ -16,13 +16,14 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from ..conventions import WALL
-from ..dataset import STRESS_COLUMNS, Dataset
+from ..data.conventions import WALL
+from ..data.dataset import STRESS_COLUMNS, Dataset
 from .config import CONFIG_NAME, MeasuredConfig, load_config
-from ..sign_convention import stress_sign_problem
-from ..table_checks import FORMATS, Table, did_you_mean, read_frame, show, surface_gaps
-from ..table_checks import find_table as _find_table
+from ..data.sign_convention import stress_sign_problem
+from ..data.table_checks import FORMATS, Table, did_you_mean, read_frame, show, surface_gaps
+from ..data.table_checks import find_table as _find_table
 from .errors import MeasuredDataError
+from ..registry import READERS
 
 log = logging.getLogger(__name__)
 
@@ -309,3 +310,13 @@ def topology_warnings(ds: Dataset, pt: Table | None = None) -> list[str]:
                    f"forces in the small ones (e.g. particles {', '.join(map(str, example))}) are held only "
                    "by walls or are unconstrained by their neighbours")
     return out
+
+
+def _is_measured_folder(path: Path) -> bool:
+    return (Path(path) / CONFIG_NAME).is_file()
+
+
+@READERS.register("measured", detect=_is_measured_folder,
+                  description="measured-data folder (measured.toml + particles/contacts tables), no true forces")
+def read_measured_dataset(path: str | Path) -> Dataset:
+    return read_measured(path).dataset

@@ -22,10 +22,10 @@ import pandas as pd
 
 from ..analysis.regression_fit import evaluate, fit_regression
 from ..errors import UserError
+from ..paths import REPO
 
 log = logging.getLogger(__name__)
 
-REPO = Path(__file__).resolve().parents[2]
 FIG17_PROVENANCE = REPO / "results" / "fig17" / "provenance.json"
 OWN_FIT = REPO / "results" / "measured_validation" / "regression.json"
 OWN_POINTS = REPO / "results" / "measured_validation" / "regression_points.csv"
@@ -161,9 +161,9 @@ def regression_points(paths: Sequence[Path], settings=None, seed: int = FIT_SEED
     """Noisy inference on each ground-truth dataset: one row per (dataset, replicate)
     with A (from the noisy stresses), A_true (from the exact ones), f_e and theta_e_deg. Noise: add_stress_noise x 1
     (or x noise_scales[k]) drawn from default_rng([seed, k_offset + k, replicate]) for dataset k."""
-    from ..dataset import Dataset
+    from ..data.dataset import Dataset
     from ..inference import InferenceSettings, infer
-    from ..perturbations import NOISE_DIAGONAL, add_stress_noise
+    from ..data.perturbations import NOISE_DIAGONAL, add_stress_noise
     from .estimate import stress_amplitude
 
     settings = settings or InferenceSettings()

@@ -67,9 +67,9 @@ def _meta(path: Path) -> dict[str, Any]:
 def validate_one(path: Path, k: int, replicates: int, fit: RegressionFit | None,
                  noise_scale: float = 1.0) -> dict[str, Any]:
     """One dataset (stress noise x noise_scale) through the measured workflow; true and estimated errors."""
-    from ..dataset import Dataset
-    from ..metrics import force_errors_by_class, magnitude_errors
-    from ..perturbations import NOISE_DIAGONAL, NOISE_OFF_DIAGONAL, add_stress_noise
+    from ..data.dataset import Dataset
+    from ..inference.metrics import force_errors_by_class, magnitude_errors
+    from ..data.perturbations import NOISE_DIAGONAL, NOISE_OFF_DIAGONAL, add_stress_noise
     from .estimate import stress_amplitude
     from .export import export_measured
     from .reader import read_measured
@@ -153,7 +153,7 @@ def run_validation(out: Path | None = None, replicates: int = 8, refit: bool = F
     fitted on the same packing (other seeds), so only the Monte-Carlo column is a fair test."""
     import os
 
-    from ..readers import resolve_dataset
+    from ..io.readers import resolve_dataset
 
     out = Path(out) if out is not None else OUT
     t0 = time.perf_counter()
@@ -165,8 +165,8 @@ def run_validation(out: Path | None = None, replicates: int = 8, refit: bool = F
         paths, scales = [root / n for n in names], [1.0] * len(names)
         mode = "grid"
     else:
-        from ..dataset import Dataset
-        from ..perturbations import NOISE_DIAGONAL
+        from ..data.dataset import Dataset
+        from ..data.perturbations import NOISE_DIAGONAL
         from .estimate import stress_amplitude
 
         path = small_packing(out) if str(sweep_dataset) == SMALL80 else resolve_dataset(str(sweep_dataset))

@@ -9,7 +9,7 @@ from typing import Any
 
 import numpy as np
 
-from ..sign_convention import SignConventionError, vanishing_forces_problem
+from ..data.sign_convention import SignConventionError, vanishing_forces_problem
 from .estimate import MonteCarloEstimate, monte_carlo, stress_amplitude, stress_amplitude_interval
 from .reader import MeasuredData
 from .recommend import advice, load_recommendations

@@ -20,7 +20,7 @@ import numpy as np
 from harness.inference import build_problem
 from harness.inference.solvers.ipm_ import _Operators
 from harness.inference.solvers.mkl import PardisoCholesky
-from harness.perturbations import add_stress_noise
+from harness.data.perturbations import add_stress_noise
 
 from ..synthetic import lattice_packing
 from .scaling import side_for

@@ -23,7 +23,7 @@ import numpy as np
 import pandas as pd
 
 from harness.inference import build_problem, solve
-from harness.perturbations import add_stress_noise
+from harness.data.perturbations import add_stress_noise
 
 from ..synthetic import lattice_packing
 

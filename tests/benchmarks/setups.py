@@ -21,14 +21,14 @@ from typing import Any, Callable
 import numpy as np
 import scipy.sparse as sp
 
-from harness.conventions import tangent_frames
-from harness.dataset import Dataset
+from harness.data.conventions import tangent_frames
+from harness.data.dataset import Dataset
 from harness.errors import UserError
 from harness.inference import InferenceSettings, Problem, build_problem, solve
 from harness.inference.api import solve_settings
 from harness.inference.solvers import cvxpy_, ipm_
-from harness.operators import build_operators
-from harness.perturbations import add_stress_noise
+from harness.mechanics.operators import build_operators
+from harness.data.perturbations import add_stress_noise
 
 DATASETS = Path(__file__).parents[2] / "datasets"
 DEFAULT_DATASET = "uniaxial_E1GPa_P0.1MPa"

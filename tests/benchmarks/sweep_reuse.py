@@ -20,7 +20,7 @@ import pandas as pd
 
 from harness.inference import build_problem, solve
 from harness.inference.solvers import ipm_
-from harness.perturbations import add_stress_noise
+from harness.data.perturbations import add_stress_noise
 
 from .scaling import provenance
 from .setups import benchmark_dataset

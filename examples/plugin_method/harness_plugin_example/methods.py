@@ -1,5 +1,5 @@
 """Two inference methods written against the harness's method interface:
-``method(measured: Dataset, settings: dict) -> harness.methods.MethodResult``."""
+``method(measured: Dataset, settings: dict) -> harness.inference.methods.MethodResult``."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ import scipy.sparse as sp
 from scipy.sparse.linalg import lsqr
 
 from harness.inference import build_problem
-from harness.methods import MethodResult
+from harness.inference.methods import MethodResult
 
 
 def unconstrained_lsq(measured, settings: dict) -> MethodResult:

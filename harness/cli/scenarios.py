@@ -1,0 +1,285 @@
+"""``harness run`` / ``harness report`` / ``harness compare``: regenerate, document and check results."""
+
+from __future__ import annotations
+
+import argparse
+import difflib
+import json
+import os
+import sys
+from pathlib import Path
+
+from ..errors import UserError
+from ..sweep.cache import PointCache, cache_dir
+from ..sweep.overrides import apply_overrides, describe, parse_assignment
+from ..report.regenerate import DEFAULT_RESULTS, DEFAULT_SCENARIOS, run_scenarios
+from ..sweep.spec import Scenario, find_scenarios, load_scenario
+
+
+def _results_dir(args) -> Path:
+    return Path(args.results_dir or os.environ.get("HARNESS_RESULTS_DIR") or DEFAULT_RESULTS)
+
+
+def _common(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--results-dir", type=Path, default=None,
+                   help="where results/<scenario>/ go (default: $HARNESS_RESULTS_DIR or <repo>/results)")
+    p.add_argument("--scenarios-dir", type=Path, default=DEFAULT_SCENARIOS, help="folder of scenario files")
+
+
+def _jobs(text: str) -> int:
+    n = int(text)
+    if n < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1, not {n}")
+    return n
+
+
+def _run_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--jobs", "-j", type=_jobs, default=os.cpu_count() or 1, help="points at once (default: all CPUs)")
+    p.add_argument("--executor", choices=("process", "serial", "dask"), default="process",
+                   help="where points run: a local process pool (default), this process, or a Dask cluster")
+    p.add_argument("--scheduler", help="dask scheduler address (default: a local cluster of --jobs workers)")
+    p.add_argument("--cache-dir", type=Path, default=None,
+                   help="point cache (default: $HARNESS_CACHE_DIR or <repo>/.cache/points)")
+    p.add_argument("--no-cache", action="store_true", help="recompute every point and store nothing")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a setting of every named scenario, e.g. --set inference.tol=1e-4 (repeatable; "
+                   "keys: seed, replicates, inference.<field>, sweep.<axis>; a wrong key lists the allowed ones)")
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    run = sub.add_parser("run", help="run scenarios (tables and figures) into results/",
+                         description="Expand each scenario's sweep into points, take finished points from the "
+                         "cache, compute the others in parallel, and write results/<scenario>/.")
+    run.add_argument("scenarios", nargs="*", help="scenario names (scenarios/<name>.toml) or paths")
+    run.add_argument("--all", action="store_true", help="every scenario in --scenarios-dir")
+    _common(run)
+    _run_options(run)
+    run.set_defaults(func=_run)
+
+    rep = sub.add_parser("report", help="write results/README.md from the result folders",
+                         description="Write results/README.md: every table and figure in the paper's order with "
+                         "its settings, metric definitions, checks against the paper and timings.")
+    _common(rep)
+    rep.add_argument("--out", type=Path, default=None, help="default: <results-dir>/README.md")
+    rep.set_defaults(func=_report)
+
+    cmp_ = sub.add_parser(
+        "compare", help="did it get worse? rank the metrics that moved from a baseline beyond their spread",
+        description="Rerun the baseline's scenarios now (or read --fresh) and compare every cell with the "
+        "baseline: what got worse (errors: lower is better), what got better, by how much, ranked; with --set, "
+        "also the solve time of the changed settings over the unchanged ones, both timed in this run. "
+        "Exit 0: nothing got worse; 1: something got worse, went missing or got slower; 2: nothing was "
+        "compared (e.g. a mistyped --only name). The direction and the absolute floors are in "
+        "harness/report/compare.py.")
+    cmp_.add_argument("--baseline", type=Path, default=DEFAULT_RESULTS,
+                      help="results folder to compare against (default: the committed results/)")
+    cmp_.add_argument("--fresh", type=Path, default=None,
+                      help="a results folder to compare; default: run the baseline's scenarios now into a "
+                      "temporary folder (removed afterwards)")
+    cmp_.add_argument("--only", nargs="+", metavar="SCENARIO", help="only these scenarios")
+    cmp_.add_argument("--metrics", nargs="+", metavar="METRIC",
+                      help="only these metrics (names or globs, e.g. f_e 'theta_e*' 'sigma_e_*')")
+    cmp_.add_argument("--k", type=float, default=1.0, help="a move must exceed k replicate sd (default 1)")
+    cmp_.add_argument("--rtol", type=float, default=1e-3,
+                      help="... plus this fraction of the larger mean (default 1e-3), plus the metric's absolute floor")
+    cmp_.add_argument("--top", type=int, default=10, help="largest moves listed (default 10; 0: all)")
+    cmp_.add_argument("--time-tol", type=float, default=0.5,
+                      help="with --set: slower when the median same-run solve-time ratio exceeds 1 + this (default 0.5)")
+    cmp_.add_argument("--no-timing", action="store_true",
+                      help="with --set: do not rerun the unchanged settings for the same-run timing (uses the cache)")
+    cmp_.add_argument("--scenarios-dir", type=Path, default=DEFAULT_SCENARIOS, help="folder of scenario files")
+    _run_options(cmp_)
+    cmp_.set_defaults(func=_compare)
+
+
+def resolve_scenarios(names: list[str], all_: bool, folder: Path) -> list[Scenario]:
+    if all_:
+        found = find_scenarios(folder)
+        if not found:
+            raise UserError(f"no scenario files (*.toml) in {folder}")
+        return found
+    if not names:
+        raise UserError("name at least one scenario, or pass --all")
+    out = []
+    for n in names:
+        path = Path(n)
+        if not path.suffix:
+            path = folder / f"{n}.toml"
+            if not path.is_file():
+                raise UserError(f"no scenario {n!r} in {folder}" + _close(n, [p.stem for p in folder.glob("*.toml")]))
+        elif not path.is_file():
+            raise UserError(f"{path}: no such scenario file")
+        out.append(load_scenario(path))
+    return out
+
+
+def _close(name: str, known: list[str]) -> str:
+    """' (did you mean ...?); known: ...' for an unknown name."""
+    close = difflib.get_close_matches(name, known, n=3, cutoff=0.5)
+    return (f" (did you mean {', '.join(close)}?)" if close else "") + f"; known: {', '.join(sorted(known))}"
+
+
+def with_overrides(scenarios: list[Scenario], args) -> list[Scenario]:
+    """The scenarios with the --set overrides applied (validated against each)."""
+    assignments = [parse_assignment(a) for a in args.overrides]
+    return [apply_overrides(s, assignments) if s.kind == "inference" else s for s in scenarios]
+
+
+class _Progress:
+    """tqdm bar over the points to compute (ETA included); silent when disabled."""
+
+    def __init__(self, enabled: bool):
+        self.enabled, self.bar = enabled, None
+
+    def plan(self, n_cached: int, n_todo: int) -> None:
+        print(f"{n_cached} point(s) from cache, {n_todo} to compute", file=sys.stderr)
+        if self.enabled and n_todo:
+            from tqdm import tqdm
+            self.bar = tqdm(total=n_todo, unit="pt", dynamic_ncols=True, file=sys.stderr)
+
+    def done(self, rec) -> None:
+        if not rec.ok:
+            msg = f"FAILED {rec.point.describe()}: {rec.outcome.get('error')}"
+            (self.bar.write(msg, file=sys.stderr) if self.bar else print(msg, file=sys.stderr))
+        if self.bar:
+            self.bar.update(1)
+
+    def close(self) -> None:
+        if self.bar:
+            self.bar.close()
+
+
+def execute_run(scenarios: list[Scenario], results_dir: Path, args, *, cache_folder: Path | None = None,
+                where: str | None = None) -> tuple[int, object]:
+    """Run the scenarios into results_dir with a progress bar. ``cache_folder``: use this point cache
+    instead of the user's (an empty one computes, and so times, every point in this run);
+    ``where``: how the message names results_dir (default: its path)."""
+    folder = cache_folder or (None if args.no_cache else cache_dir(args.cache_dir))
+    cache = PointCache(folder)
+    progress = _Progress(not args.no_progress)
+    try:
+        regen = run_scenarios(scenarios, results_dir, cache, executor=args.executor, jobs=args.jobs,
+                              scheduler=args.scheduler, on_plan=progress.plan, on_done=progress.done)
+    finally:
+        progress.close()
+    for name, reason in regen.skipped.items():
+        print(f"skipped {name}: {reason}", file=sys.stderr)
+    summary = regen.summary
+    n_fail = len(summary.failures) if summary else 0
+    print(f"wrote {len(regen.written)} scenario(s) to {where or results_dir} in {regen.wall_s:.1f} s"
+          + (f"; {summary.n_computed} point(s) computed, {summary.n_cached} from cache" if summary else "")
+          + (f"; {n_fail} FAILED" if n_fail else ""), file=sys.stderr)
+    if summary:
+        for rec in summary.failures:
+            print(f"  failed: {rec.point.describe()}\n    {rec.outcome.get('error')}", file=sys.stderr)
+    if not regen.written:
+        why = "; ".join(f"{k}: {v}" for k, v in regen.skipped.items()) or "no points"
+        raise UserError(f"no scenario produced results ({why})")
+    return (1 if n_fail or regen.skipped else 0), regen
+
+
+def _run(args) -> int:
+    scenarios = with_overrides(resolve_scenarios(args.scenarios, args.all, args.scenarios_dir), args)
+    if args.overrides and not (args.results_dir or os.environ.get("HARNESS_RESULTS_DIR")):
+        raise UserError("--set changes the settings: pass --results-dir DIR so that results/ keeps the results "
+                        "of the scenario files as written")
+    results_dir = _results_dir(args)
+    code, regen = execute_run(scenarios, results_dir, args)
+    if args.all:
+        _write_run_all(results_dir, regen, args)
+    return code
+
+
+def _write_run_all(results_dir: Path, regen, args) -> None:
+    """results/run_all.json: the wall time and counts of the last full regeneration."""
+    from ..provenance import provenance
+
+    s = regen.summary
+    record = {"wall_s": regen.wall_s, "jobs": args.jobs, "executor": args.executor,
+              "points_computed": s.n_computed if s else 0, "points_from_cache": s.n_cached if s else 0,
+              "failed": len(s.failures) if s else 0, "scenarios": regen.written, "skipped": regen.skipped,
+              "cpus": os.cpu_count(), **provenance()}
+    results_dir.mkdir(parents=True, exist_ok=True)
+    (results_dir / "run_all.json").write_text(json.dumps(record, indent=2, default=str) + "\n")
+
+
+def regenerate_all(jobs: int = 2, results_dir: Path | None = None, scenarios_dir: Path = DEFAULT_SCENARIOS) -> int:
+    """Run every scenario into results/, then write results/README.md (for ``harness regenerate``)."""
+    from ..report.readme import write_report
+
+    args = argparse.Namespace(jobs=jobs, executor="process", scheduler=None, cache_dir=None, no_cache=False,
+                              no_progress=False)
+    results_dir = Path(results_dir or os.environ.get("HARNESS_RESULTS_DIR") or DEFAULT_RESULTS)
+    code, regen = execute_run(resolve_scenarios([], True, scenarios_dir), results_dir, args)
+    _write_run_all(results_dir, regen, args)
+    print(f"wrote {write_report(results_dir, scenarios_dir, results_dir / 'README.md')}")
+    return code
+
+
+def _report(args) -> int:
+    from ..report.readme import write_report
+
+    results_dir = _results_dir(args)
+    out = write_report(results_dir, args.scenarios_dir, args.out or results_dir / "README.md")
+    print(f"wrote {out}")
+    return 0
+
+
+def _compare(args) -> int:
+    import dataclasses
+    import tempfile
+
+    from ..report.compare import compare_results, format_comparison, timing_ratios
+
+    baseline = args.baseline
+    if not baseline.is_dir():
+        raise UserError(f"{baseline}: no such baseline results folder")
+    in_baseline = sorted(p.parent.name for p in baseline.glob("*/aggregate.csv"))
+    if not in_baseline:
+        raise UserError(f"{baseline}: no <scenario>/aggregate.csv in the baseline: nothing to compare")
+    for n in args.only or []:
+        if n not in in_baseline:
+            raise UserError(f"--only {n}: not in the baseline {baseline}" + _close(n, in_baseline))
+    names = args.only or in_baseline
+    if args.fresh is not None:
+        if args.overrides:
+            raise UserError("--set needs a fresh run: drop --fresh")
+        if not args.fresh.is_dir():
+            raise UserError(f"{args.fresh}: no such results folder")
+        cmp = compare_results(baseline, args.fresh, names, metrics=args.metrics, k=args.k, rtol=args.rtol)
+        print(format_comparison(cmp, baseline=str(baseline), fresh=str(args.fresh), top=args.top,
+                                timing_note="solve time: not compared (the two folders were timed in different "
+                                "runs; absolute times are not comparable)"))
+        return 1 if cmp.regression else 0
+    missing_files = [n for n in names if not (args.scenarios_dir / f"{n}.toml").is_file()]
+    if missing_files and args.only:
+        raise UserError(f"no scenario file for {', '.join(missing_files)} in {args.scenarios_dir}")
+    scenarios = with_overrides([load_scenario(args.scenarios_dir / f"{n}.toml") for n in names
+                                if n not in missing_files], args)
+    assignments = [parse_assignment(a) for a in args.overrides]
+    # the reference of the same-run timing: every override but the inference settings (same cells)
+    same_cells = argparse.Namespace(overrides=[a for a in args.overrides if not a.startswith("inference.")])
+    timed = any(k.startswith("inference.") for k, _ in assignments) and not args.no_timing
+    suffix = ".reference"
+    with tempfile.TemporaryDirectory(prefix="harness-fresh-") as tmp:
+        fresh = Path(tmp)
+        run_list = scenarios
+        if timed:  # the unchanged settings in the same pool, so both are timed under the same load
+            reference = with_overrides([load_scenario(s.path) for s in scenarios], same_cells)
+            run_list = scenarios + [dataclasses.replace(s, name=s.name + suffix) for s in reference]
+        # timed: an empty point cache of its own, so that every point is computed (and timed) now
+        execute_run(run_list, fresh, args, cache_folder=fresh / ".points" if timed else None,
+                    where="a temporary folder (removed after the comparison)")
+        subset = any(a.startswith("sweep.") for a in args.overrides)  # fewer cells on purpose
+        cmp = compare_results(baseline, fresh, [s.name for s in scenarios], metrics=args.metrics, k=args.k,
+                              rtol=args.rtol, subset=subset)
+        cmp.missing += [f"{n}: no scenario file in {args.scenarios_dir}" for n in missing_files]
+        timings = timing_ratios(fresh, fresh, [s.name for s in scenarios], suffix) if timed else []
+        note = ("solve time: not compared (the baseline was timed in another run; with --set inference.<key>, "
+                "the changed settings are timed against the unchanged ones in one run)")
+        what = f"a run now{' with --set ' + describe(assignments) if assignments else ''}"
+        print(format_comparison(cmp, baseline=str(baseline), fresh=what, top=args.top, timings=timings,
+                                timing_note=note, time_tol=args.time_tol))
+    slower = any(t.median > 1 + args.time_tol for t in timings)
+    return 1 if cmp.regression or slower else 0

@@ -1,1 +1,0 @@
-"""Plotting helpers: figures drawn from scenario results (they read numbers, they never solve)."""

@@ -1,0 +1,399 @@
+"""Per-scenario result files: tidy CSV, aggregated CSV + Markdown, figures, checks, provenance.
+
+results/<scenario>/
+  tidy.csv          one row per point and replicate: every parameter, every metric
+  aggregate.csv     mean, sd (ddof=1) and count over replicates for each sweep cell
+  aggregate.md      the same as a Markdown table (mean ± sd)
+  table.md          the paper-style pivot, when the scenario asks for one
+  figure.png/.pdf   the scenario's plot, when it asks for one
+  checks.json       the trends the spec says the paper found, tested on these numbers
+  provenance.json   resolved config, seeds, versions, git commit, timings
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import warnings
+from functools import lru_cache
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+from scipy import stats
+
+from ..provenance import provenance
+from ..sweep.runner import PointRecord, RunSummary
+from ..sweep.spec import Scenario
+
+log = logging.getLogger(__name__)
+
+DATASET_COLUMNS = ("dataset", "geometry", "pressure_pa", "youngs_modulus_pa", "n_particles", "size_ratio")
+NON_METRICS = {"replicate", "seed", "elapsed_s", "cached", "ok", "in_means"}
+#: solver statuses whose point enters means and fits ("ok": an evaluator without a solver)
+OPTIMAL = ("optimal", "ok")
+#: a cell whose mean zeroed fraction reaches this has every inferred force at zero: a degenerate
+#: optimum (method 1 with deleted contacts: only f = 0 satisfies K_eq f = 0), a result, not a failure
+DEGENERATE_ZEROED = 0.999
+#: metrics shown in percent in the paper-style tables (fractions of <|f_GT|>, of contacts, of stress)
+PERCENT_PREFIXES = ("f_e", "f_n_e", "zeroed_fraction", "virtual_force", "sigma_e")
+
+
+@lru_cache(maxsize=256)
+def dataset_meta(path: str) -> dict[str, Any]:
+    """Name, geometry, pressure, E, N and size ratio of a dataset folder (from its sidecar)."""
+    meta = json.loads((Path(path) / "dataset.json").read_text())
+    dem = meta.get("provenance", {}).get("dem_config", {})
+    return {"dataset": meta.get("name") or Path(path).name,
+            "geometry": meta.get("loading", {}).get("geometry"),
+            "pressure_pa": meta.get("loading", {}).get("pressure_pa"),
+            "youngs_modulus_pa": meta.get("materials", {}).get("youngs_modulus_pa"),
+            "n_particles": dem.get("n_particles"), "size_ratio": dem.get("size_ratio")}
+
+
+def chain_text(chain) -> str:
+    return " -> ".join(f"{n}({', '.join(f'{k}={v}' for k, v in p.items())})" for n, p in chain) or "exact"
+
+
+def tidy_frame(scenario: Scenario, records: list[PointRecord]) -> pd.DataFrame:
+    """One row per point: labels, replicate, dataset, settings, chain, status, metrics."""
+    rows = []
+    for rec in records:
+        p, out = rec.point, rec.outcome
+        row: dict[str, Any] = {**p.labels, "replicate": p.replicate}
+        row.update(dataset_meta(p.dataset))
+        row.update({f"inference_{k}": v for k, v in rec.material["inference"].items()})
+        row.update({"chain": chain_text(p.chain), "seed": p.seed, "ok": rec.ok,
+                    "status": out.get("status", "error"),
+                    "in_means": rec.ok and out.get("status") in OPTIMAL, "failure": out.get("error", ""),
+                    "cached": rec.cached, "elapsed_s": out.get("elapsed_s", np.nan),
+                    "solve_attempt": out.get("info", {}).get("attempt", ""),
+                    "degenerate": bool(out.get("info", {}).get("degenerate", False))})
+        row.update(out.get("metrics", {}))
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def metric_columns(tidy: pd.DataFrame, scenario: Scenario) -> list[str]:
+    """Numeric metric columns (everything numeric that is not a parameter)."""
+    params = set(scenario.axes) | set(DATASET_COLUMNS) | NON_METRICS
+    return [c for c in tidy.columns if c not in params and not c.startswith("inference_")
+            and pd.api.types.is_numeric_dtype(tidy[c]) and not pd.api.types.is_bool_dtype(tidy[c])]
+
+
+def group_columns(tidy: pd.DataFrame, scenario: Scenario) -> list[str]:
+    return [c for c in [*scenario.axes, "dataset"] if c in tidy.columns]
+
+
+def included(tidy: pd.DataFrame) -> pd.Series:
+    """Rows that enter means and fits: the point ran and its solve was optimal."""
+    if "in_means" in tidy.columns:
+        return tidy["in_means"].astype(bool)
+    return tidy["ok"].astype(bool) & tidy["status"].isin(OPTIMAL)
+
+
+def excluded_text(statuses: pd.Series) -> str:
+    """'2 of 3 numerical_error' for the points of one cell left out of its mean ('' if none)."""
+    left = statuses[~statuses.isin(OPTIMAL)]
+    if left.empty:
+        return ""
+    counts = left.value_counts()
+    return ", ".join(f"{n} of {len(statuses)} {st}" for st, n in counts.items())
+
+
+def aggregate_frame(tidy: pd.DataFrame, scenario: Scenario) -> pd.DataFrame:
+    """Mean, sd and count of every metric over replicates, per sweep cell.
+
+    Only optimal points enter the means (``n_replicates`` counts them); ``n_points`` counts
+    the cell's points and ``excluded`` says which were left out and why (failed points have
+    status "error"). A cell with no optimal point keeps its row, with NaN means."""
+    groups = group_columns(tidy, scenario)
+    metrics = metric_columns(tidy, scenario)
+    if tidy.empty:
+        return pd.DataFrame(columns=groups)
+    keep = included(tidy)
+    g_all = tidy.groupby(groups, sort=False, dropna=False)
+    cells = g_all.size().rename("n_points").to_frame()
+    cells["excluded"] = g_all["status"].agg(excluded_text)
+    g = tidy[keep].groupby(groups, sort=False, dropna=False)
+    if metrics and keep.any():
+        agg = g[metrics].agg(["mean", "std"])
+        agg.columns = [f"{m}_{'sd' if s == 'std' else s}" for m, s in agg.columns]
+        agg.insert(0, "n_replicates", g.size())
+        agg = cells.join(agg, how="left")
+    else:  # no point to average: the cells keep their counts and reasons
+        agg = cells.assign(n_replicates=0)
+    agg["n_replicates"] = agg["n_replicates"].fillna(0).astype(int)
+    agg = agg.reset_index()
+    extra = [c for c in DATASET_COLUMNS[1:] if c in tidy.columns and c not in groups]
+    first = g_all[extra].first().reset_index(drop=True)
+    lead = ["n_replicates", "n_points", "excluded"]
+    return pd.concat([agg[groups], first, agg[lead], agg.drop(columns=groups + lead)], axis=1)
+
+
+def fmt(mean: float, sd: float | None = None) -> str:
+    """'mean ± sd' with three significant figures."""
+    if mean is None or (isinstance(mean, float) and np.isnan(mean)):
+        return "—"
+    text = f"{mean:.3g}"
+    if sd is not None and np.isfinite(sd) and sd > 0:
+        text += f" ± {sd:.2g}"
+    return text
+
+
+def markdown_table(header: list[str], rows: list[list[str]]) -> str:
+    lines = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
+    lines += ["| " + " | ".join(str(c) for c in r) + " |" for r in rows]
+    return "\n".join(lines) + "\n"
+
+
+def with_zeroed(metrics: list[str], agg: pd.DataFrame) -> list[str]:
+    """``metrics`` with zeroed_fraction right after theta_e_deg (theta_e leaves those contacts out)."""
+    if "theta_e_deg" not in metrics or "zeroed_fraction" in metrics or "zeroed_fraction_mean" not in agg.columns:
+        return list(metrics)
+    i = metrics.index("theta_e_deg") + 1
+    return [*metrics[:i], "zeroed_fraction", *metrics[i:]]
+
+
+def shown_metrics(scenario: Scenario, agg: pd.DataFrame) -> list[str]:
+    wanted = with_zeroed(scenario.outputs.get("metrics") or ["f_e", "theta_e_deg"], agg)
+    return [m for m in wanted if f"{m}_mean" in agg.columns]
+
+
+def cell_text(row: pd.Series, metric: str, factor: float = 1.0) -> str:
+    """One cell: 'mean ± sd', with the points left out of it and a degenerate optimum labelled.
+
+    Every point excluded: '— (2 of 2 numerical_error)'; some: 'mean ± sd (1 of 3 inaccurate
+    excluded)'; every inferred force zero: 'mean (f ≡ 0)'."""
+    mean, sd = row.get(f"{metric}_mean", np.nan), row.get(f"{metric}_sd", np.nan)
+    excluded = row.get("excluded", "")
+    excluded = excluded if isinstance(excluded, str) else ""
+    if int(row.get("n_replicates", 1)) == 0:
+        return f"— ({excluded})" if excluded else "—"
+    text = fmt(mean * factor, sd * factor if sd is not None else None)
+    zeroed = row.get("zeroed_fraction_mean", np.nan)
+    if isinstance(zeroed, float) and zeroed >= DEGENERATE_ZEROED:
+        text += " (f ≡ 0)"
+    if excluded:
+        text += f" ({excluded} excluded)"
+    return text
+
+
+def aggregate_markdown(agg: pd.DataFrame, scenario: Scenario) -> str:
+    groups = [c for c in [*scenario.axes, "dataset"] if c in agg.columns]
+    metrics = shown_metrics(scenario, agg)
+    rows = [[_cell(r[g]) for g in groups] + [cell_text(r, m) for m in metrics]
+            + [int(r["n_replicates"])] for _, r in agg.iterrows()]
+    return markdown_table(groups + metrics + ["n"], rows)
+
+
+def percent(metric: str) -> bool:
+    """Whether the paper-style tables show this metric in percent (a fraction otherwise)."""
+    return metric.startswith(PERCENT_PREFIXES)
+
+
+def metric_heading(metric: str) -> str:
+    if percent(metric):
+        return f"{metric} (%)"
+    return metric.replace("_deg", " (deg)") if metric.endswith("_deg") else metric
+
+
+def pivot_markdown(agg: pd.DataFrame, scenario: Scenario) -> str | None:
+    """The paper-style table: ``outputs.table = {rows = [...], columns = [...], metrics = [...]}``.
+
+    ``layout = "per_metric"``: one table per metric, rows x columns, fractions in percent and
+    angles in degrees as in the paper, with the published value beside each regenerated one
+    when ``published`` names a table of harness/reference/published_values.toml."""
+    spec = scenario.outputs.get("table")
+    if not spec or agg.empty:
+        return None
+    rows_by, cols_by = list(spec.get("rows", [])), list(spec.get("columns", []))
+    metrics = [m for m in with_zeroed(spec.get("metrics", shown_metrics(scenario, agg)), agg)
+               if f"{m}_mean" in agg.columns]
+    if spec.get("layout") == "per_metric":
+        return _per_metric_markdown(agg, scenario, rows_by, cols_by, metrics)
+    col_keys = list(dict.fromkeys(tuple(r[c] for c in cols_by) for _, r in agg.iterrows())) if cols_by else [()]
+    row_keys = list(dict.fromkeys(tuple(r[c] for c in rows_by) for _, r in agg.iterrows()))
+    header = rows_by + ["metric"] + [" / ".join(_cell(v) for v in ck) or "value" for ck in col_keys]
+    out = []
+    for rk in row_keys:
+        sel = np.logical_and.reduce([agg[c] == v for c, v in zip(rows_by, rk)]) if rows_by else np.ones(len(agg), bool)
+        sub = agg[sel]
+        for m in metrics:
+            cells = []
+            for ck in col_keys:
+                csel = np.logical_and.reduce([sub[c] == v for c, v in zip(cols_by, ck)]) if cols_by else np.ones(len(sub), bool)
+                cell = sub[csel]
+                cells.append(cell_text(cell.iloc[0], m) if len(cell) else "—")
+            out.append([_cell(v) for v in rk] + [m] + cells)
+    return markdown_table(header, out)
+
+
+def _cell(v: Any) -> str:
+    return f"{v:g}" if isinstance(v, float) else str(v)
+
+
+def _keys(agg: pd.DataFrame, by: list[str]) -> list[tuple]:
+    return list(dict.fromkeys(tuple(r[c] for c in by) for _, r in agg.iterrows())) if by else [()]
+
+
+def _per_metric_markdown(agg: pd.DataFrame, scenario: Scenario, rows_by: list[str], cols_by: list[str],
+                         metrics: list[str]) -> str:
+    from .published import pivot_published
+
+    published = pivot_published(scenario)
+    row_keys, col_keys = _keys(agg, rows_by), _keys(agg, cols_by)
+    index = {(tuple(r[c] for c in rows_by), tuple(r[c] for c in cols_by)): r for _, r in agg.iterrows()}
+    parts = []
+    for m in metrics:
+        factor = 100.0 if percent(m) else 1.0
+        header, beside = list(rows_by), any(k[2] == m for k in published)
+        for ck in col_keys:
+            name = " / ".join(_cell(v) for v in ck) or "value"
+            header += [name, "paper"] if beside else [name]
+        lines = []
+        for rk in row_keys:
+            cells = [_cell(v) for v in rk]
+            for ck in col_keys:
+                r = index.get((rk, ck))
+                cells.append(cell_text(r, m, factor) if r is not None else "—")
+                if beside:
+                    value = published.get((rk, ck, m))
+                    cells.append(f"{value:g}" if value is not None else "")
+            lines.append(cells)
+        parts += [f"**{metric_heading(m)}**" + (" — regenerated (mean ± sd over replicates) and the "
+                                                 "paper's value" if beside else ""), "", markdown_table(header, lines)]
+    return "\n".join(parts)
+
+
+# ---- checks against what the spec says the paper found ---------------------------------
+
+def _select(agg: pd.DataFrame, where: dict[str, Any]) -> pd.DataFrame:
+    for k, v in (where or {}).items():
+        agg = agg[agg[k].isin(v if isinstance(v, list) else [v])]
+    return agg
+
+
+def evaluate_checks(agg: pd.DataFrame, scenario: Scenario) -> list[dict[str, Any]]:
+    """Test each ``[[expect]]`` entry: trend increasing/decreasing/flat, or below/above a value.
+
+    increasing/decreasing: Spearman rank correlation of the cell means with ``vs`` >= 0.8
+    in magnitude with the right sign; flat: every mean within ``rtol`` (default 0.25) of the
+    reference cell ``ref`` (default the first); below/above: every mean beyond ``value``.
+    """
+    results = []
+    for exp in scenario.expect:
+        metric = exp["metric"]
+        sub = _select(agg, exp.get("where", {}))
+        col = f"{metric}_mean"
+        res = {**exp, "holds": None, "detail": ""}
+        if col not in sub.columns or sub.empty:
+            res["detail"] = "no data"
+            results.append(res)
+            continue
+        for_each = exp.get("for_each")
+        subsets = [(k, s) for k, s in sub.groupby(for_each, sort=False)] if for_each else [("all", sub)]
+        verdicts, details = [], []
+        for label, s in subsets:
+            ok, detail = _check_one(s, col, exp)
+            verdicts.append(ok)
+            details.append(f"{label}: {detail}" if for_each else detail)
+        # a subset with nothing to compare (e.g. its other cells' datasets are missing) is untested
+        holds = None if None in verdicts else all(verdicts)
+        res.update(holds=holds, detail="; ".join(details))
+        results.append(res)
+    return results
+
+
+def _check_one(s: pd.DataFrame, col: str, exp: dict[str, Any]) -> tuple[bool | None, str]:
+    """(holds, detail); holds is None when the cells leave nothing to compare."""
+    trend = exp["trend"]
+    if trend in ("increasing", "decreasing"):
+        m = s.groupby(exp["vs"], sort=True)[col].mean()
+        if len(m) < 2:
+            return None, "fewer than two values: not tested"
+        with warnings.catch_warnings():  # constant means: rho is NaN, the check fails
+            warnings.simplefilter("ignore", stats.ConstantInputWarning)
+            rho = stats.spearmanr(m.index.to_numpy(float), m.to_numpy()).statistic
+        sign = 1 if trend == "increasing" else -1
+        return bool(sign * rho >= 0.8), f"Spearman rho = {rho:.2f} ({m.iloc[0]:.3g} -> {m.iloc[-1]:.3g})"
+    if trend == "flat":
+        axis, rtol = exp["vs"], float(exp.get("rtol", 0.25))
+        ref = s[s[axis] == exp["ref"]] if "ref" in exp else s.iloc[:1]
+        if ref.empty or s[axis].nunique() < 2:
+            return None, f"nothing to compare with {exp.get('ref', 'the first cell')}: not tested"
+        r = float(ref[col].mean())
+        dev = float(np.max(np.abs(s[col] - r)) / abs(r)) if r else float("inf")
+        return bool(dev <= rtol), f"max relative change {dev:.2f} vs {exp.get('ref', 'first')} (tolerance {rtol})"
+    if trend in ("below", "above"):
+        v = float(exp["value"])
+        worst = float(s[col].max() if trend == "below" else s[col].min())
+        ok = worst < v if trend == "below" else worst > v
+        return bool(ok), f"{'max' if trend == 'below' else 'min'} = {worst:.3g} ({trend} {v:g} expected)"
+    raise ValueError(f"unknown trend {trend!r}")
+
+
+# ---- writing ----------------------------------------------------------------------------
+
+def write_outputs(scenario: Scenario, records: list[PointRecord], summary: RunSummary | None,
+                  out_dir: Path, run_info: dict[str, Any] | None = None) -> dict[str, Any]:
+    """Write every result file of one scenario into a temporary sibling folder that then
+    replaces ``out_dir`` whole (a killed run leaves the old results or the new ones);
+    return the provenance dict written."""
+    from ..files import atomic_folder
+
+    with atomic_folder(out_dir) as tmp:
+        return _write_outputs_into(scenario, records, summary, tmp, run_info)
+
+
+def _write_outputs_into(scenario: Scenario, records: list[PointRecord], summary: RunSummary | None,
+                        out_dir: Path, run_info: dict[str, Any] | None = None) -> dict[str, Any]:
+    """Write every result file of one scenario into ``out_dir``; return the provenance dict written."""
+    from .scenario_plots import plot_scenario
+
+    out_dir.mkdir(parents=True, exist_ok=True)
+    tidy = tidy_frame(scenario, records)
+    tidy.to_csv(out_dir / "tidy.csv", index=False)
+    agg = aggregate_frame(tidy, scenario)
+    agg.to_csv(out_dir / "aggregate.csv", index=False)
+    (out_dir / "aggregate.md").write_text(aggregate_markdown(agg, scenario) if not agg.empty else "no successful points\n")
+    pivot = pivot_markdown(agg, scenario)
+    if pivot:
+        (out_dir / "table.md").write_text(pivot)
+    # means and fits take the optimal points only (the plots and fits see no other)
+    in_means = [r for r in records if r.ok and r.outcome.get("status") in OPTIMAL]
+    used = tidy[included(tidy)] if not tidy.empty else tidy
+    extras = plot_scenario(scenario, used, agg, in_means, out_dir) if not used.empty else {}
+    checks = evaluate_checks(agg, scenario) if not agg.empty else []
+    (out_dir / "checks.json").write_text(json.dumps(checks, indent=2, default=str) + "\n")
+    failed = [r for r in records if not r.ok]
+    prov = {
+        "scenario": scenario.name, "title": scenario.title, "paper_ref": scenario.paper_ref,
+        "scenario_file": str(scenario.path.name), "config": scenario.raw,
+        "n_points": len(records), "n_failed": len(failed),
+        "n_not_optimal": int((~included(tidy)).sum()) - len(failed) if not tidy.empty else 0,
+        "not_optimal": [{"point": r.point.describe(), "status": r.outcome.get("status")}
+                        for r in records if r.ok and r.outcome.get("status") not in OPTIMAL],
+        "solver_status_counts": tidy["status"].value_counts().to_dict(),
+        "failures": [{"point": r.point.describe(), "error": r.outcome.get("error")} for r in failed],
+        "seeds": {"seed": scenario.seed, "replicates": scenario.replicates,
+                  "rng": "numpy default_rng([seed, replicate, step index]) per perturbation step"},
+        "datasets": sorted({dataset_meta(r.point.dataset)["dataset"] for r in records}),
+        "dataset_sha256": sorted({r.material["dataset_sha256"] for r in records}),
+        "source_sha256": sorted({r.material["source_sha256"] for r in records}),
+        "solvers": sorted({f"{r.material['solver']['name']} {r.material['solver']['version']}" for r in records
+                           if r.material["solver"]["name"]}),
+        "methods": sorted({f"{r.material['method']['name']} {r.material['method']['version']}" for r in records
+                           if r.material.get("method")}),
+        "evaluators": sorted({f"{r.point.evaluator} (code {r.material['code']['evaluator'][:12]})" for r in records}),
+        "code_sha256": {k: sorted({r.material["code"][k] for r in records if k in r.material["code"]})
+                        for k in sorted({k for r in records for k in r.material["code"]})},
+        "compute_s_total": float(np.nansum([o.get("elapsed_s", np.nan) for o in {r.key: r.outcome for r in records}.values()])),
+        "n_from_cache": sum(r.cached for r in records),
+        "extras": extras,
+        **(run_info or {}),
+        **provenance(),
+    }
+    (out_dir / "provenance.json").write_text(json.dumps(prov, indent=2, default=str) + "\n")
+    return prov

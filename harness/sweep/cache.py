@@ -1,0 +1,195 @@
+"""On-disk point cache: one JSON file per point, named by a hash of everything the point depends on.
+
+The key covers the dataset's content, the perturbation chain (and its seed/replicate when
+the chain draws random numbers), the canonical inference settings, and the code the point
+runs, read from what is registered: each step's code, the method's, the solver's, the
+reader's and the evaluator's (``harness.registry.code_hash``: a function's source and the
+functions it calls), with outside plugins' versions. Adding a perturbation or editing an
+unrelated one changes no other point's key. The metrics are not in the key: an entry keeps
+the inferred forces and the hash of the metric code it was measured with, and a change of
+a metric re-measures the stored forces without a solve (``harness.sweep.runner``).
+Nothing else (plot options, labels, titles) enters it. Entries are written to a temporary
+file and moved into place with ``os.replace``, so a killed run never leaves a torn entry.
+"""
+
+from __future__ import annotations
+
+import datetime
+import hashlib
+import json
+import logging
+import os
+import time
+from functools import lru_cache
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..files import STALE_TMP_S, atomic_write_text
+from ..inference.solvers import DEFAULT_SOLVER
+from ..data.perturbations import chain_draws
+from ..paths import DEFAULT_POINT_CACHE
+from ..registry import METHODS, METRICS, PERTURBATIONS, SOLVERS, code_hash
+
+log = logging.getLogger(__name__)
+
+CACHE_FORMAT = 2
+DEFAULT_CACHE = DEFAULT_POINT_CACHE
+
+
+def cache_dir(explicit: str | Path | None = None) -> Path:
+    """The point cache: explicit argument, else $HARNESS_CACHE_DIR, else <repo>/.cache/points."""
+    return Path(explicit or os.environ.get("HARNESS_CACHE_DIR") or DEFAULT_CACHE)
+
+
+@lru_cache(maxsize=256)
+def _dataset_hash(folder: str, stamp: tuple) -> str:
+    h = hashlib.sha256()
+    for path in sorted(p for p in Path(folder).iterdir() if p.is_file()):
+        h.update(path.name.encode())
+        h.update(path.read_bytes())
+    return h.hexdigest()
+
+
+def dataset_hash(folder: str | Path) -> str:
+    """sha256 of every file of a dataset folder, whatever its format (Parquet or CSV tables,
+    another engine's dumps), memoised on their sizes and mtimes."""
+    folder = Path(folder)
+    stamp = tuple((p.stat().st_size, p.stat().st_mtime_ns) for p in sorted(folder.glob("*")) if p.is_file())
+    return _dataset_hash(str(folder), stamp)
+
+
+def code_material(point, canonical_inference: dict[str, Any]) -> dict[str, str]:
+    """Hashes of the code a point runs: evaluator, each step, and for the default evaluator
+    the method, its solver and the dataset reader."""
+    from ..io.readers import reader_for
+
+    code = {"evaluator": _evaluator_hash(point.evaluator)}
+    for k, (name, _) in enumerate(point.chain):
+        code[f"step{k}:{name}"] = PERTURBATIONS.get(name).code_hash
+    if point.evaluator == "inference":
+        code["method"] = METHODS.get(canonical_inference["method_name"]).code_hash
+        if canonical_inference.get("solver"):
+            code["solver"] = SOLVERS.get(canonical_inference["solver"]).code_hash
+        code["reader"] = reader_for(point.dataset).code_hash
+    elif point.inference:
+        # another evaluator that infers (e.g. the paper readings) picks its back-end by name
+        # at run time, out of reach of its code closure: hash the back-end it will use
+        solver = point.inference.get("solver", DEFAULT_SOLVER)
+        if solver in SOLVERS:
+            code["solver"] = SOLVERS.get(solver).code_hash
+    return code
+
+
+@lru_cache(maxsize=32)
+def _evaluator_hash(evaluator: str) -> str:
+    from .evaluate import get_evaluator
+
+    if evaluator == "inference":
+        from .inference_eval import solve_point
+        return code_hash(solve_point)
+    return code_hash(get_evaluator(evaluator))
+
+
+def metrics_code_hash() -> str:
+    """Hash of every registered metric's code and of the code that measures a point: an
+    entry measured with another hash is re-measured from its stored forces."""
+    from .inference_eval import measure_point
+
+    h = hashlib.sha256(code_hash(measure_point).encode())
+    for e in METRICS.entries():
+        h.update(f"{e.name}:{e.code_hash}".encode())
+    return h.hexdigest()
+
+
+def solver_version(name: str | None) -> str:
+    """Version of a registered solver back-end ('absent' if not registered)."""
+    if not name:
+        return "none"
+    return SOLVERS.get(name).version if name in SOLVERS else "absent"
+
+
+def key_material(point, canonical_inference: dict[str, Any]) -> dict[str, Any]:
+    """Everything a point's result depends on, as a JSON-able dict."""
+    random = chain_draws(point.chain)
+    solver = canonical_inference.get("solver")
+    code = code_material(point, canonical_inference)
+    method = canonical_inference.get("method_name")
+    return {
+        "cache_format": CACHE_FORMAT,
+        "evaluator": point.evaluator,
+        "dataset_sha256": dataset_hash(point.dataset),
+        "chain": [[name, params] for name, params in point.chain],
+        "seed": point.seed if random else None,
+        "replicate": point.replicate if random else None,
+        "inference": canonical_inference,
+        "method": {"name": method, "version": METHODS.get(method).version} if method else None,
+        "solver": {"name": solver, "version": solver_version(solver)},
+        "code": code,
+        "source_sha256": hashlib.sha256(json.dumps(code, sort_keys=True).encode()).hexdigest(),
+    }
+
+
+def point_key(material: dict[str, Any]) -> str:
+    return hashlib.sha256(json.dumps(material, sort_keys=True, default=str).encode()).hexdigest()[:32]
+
+
+class PointCache:
+    """A folder of ``<key>.json`` entries (``None`` folder: a cache that never hits, never stores)."""
+
+    def __init__(self, folder: Path | None):
+        self.folder = folder
+        if folder is not None:
+            folder.mkdir(parents=True, exist_ok=True)
+            self._sweep_stale_tmp()
+
+    def path(self, key: str) -> Path:
+        assert self.folder is not None
+        return self.folder / key[:2] / f"{key}.json"
+
+    def lock_path(self, key: str) -> Path | None:
+        """The lock file a process holds while it computes ``key`` (None: no cache, no lock)."""
+        return None if self.folder is None else self.folder / key[:2] / f"{key}.lock"
+
+    def get(self, key: str, need_arrays: bool = False) -> dict[str, Any] | None:
+        """The stored entry, or None (missing, unreadable, or lacking the per-contact arrays asked for)."""
+        if self.folder is None:
+            return None
+        path = self.path(key)
+        try:
+            entry = json.loads(path.read_text())
+        except FileNotFoundError:
+            return None
+        except (OSError, ValueError) as err:
+            log.warning("ignoring unreadable cache entry %s (%s)", path, err)
+            return None
+        if need_arrays and not entry.get("arrays"):
+            return None
+        return entry
+
+    def put(self, key: str, entry: dict[str, Any]) -> None:
+        """Store an entry atomically (harness.files: a temporary sibling, fsync, os.replace)."""
+        if self.folder is None:
+            return
+        entry = {**entry, "key": key,
+                 "stored_utc": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")}
+        atomic_write_text(self.path(key), json.dumps(entry, default=_json_default))
+
+    def _sweep_stale_tmp(self) -> None:
+        """Remove temporaries left by killed runs (old enough not to belong to a live one)."""
+        now = time.time()
+        for tmp in self.folder.glob("*/.*.tmp-*"):
+            try:
+                if now - tmp.stat().st_mtime > STALE_TMP_S:
+                    tmp.unlink()
+            except FileNotFoundError:
+                pass
+
+
+def _json_default(o: Any) -> Any:
+    if isinstance(o, np.generic):
+        return o.item()
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    raise TypeError(f"not JSON-serialisable: {type(o).__name__}")

@@ -1,0 +1,214 @@
+"""Scenario files (TOML) parsed into a Scenario, and its sweep expanded into Points.
+
+A scenario declares one dataset (a name, a path, or a ``${var}`` template), inference
+settings, an ordered perturbation chain, sweep axes (``[sweep]``: named lists of scalars,
+crossed) and labelled case axes (``[[cases.<axis>]]``: each case overrides ``dataset``,
+``inference`` keys, the whole ``chain``, appends steps after it (``chain_append``, so two
+axes can compose one chain), or sets variables), replicates and a seed.
+A value ``"$var"`` is replaced by the variable's value; ``"...${var}..."`` is text templating.
+"""
+
+from __future__ import annotations
+
+import copy
+import importlib
+import itertools
+import re
+
+from pathlib import Path
+from typing import Any
+
+from ..errors import UserError
+from ..files import read_toml
+from .model import RESERVED, Point, Scenario  # noqa: F401 -- the scenario model, re-exported
+from .validate import ScenarioError, validate_scenario
+
+KINDS = ("inference", "dem")
+_VAR = re.compile(r"\$\{(\w+)\}|\$(\w+)")
+_TOP_KEYS = {"title", "paper_ref", "order", "kind", "description", "seed", "replicates", "dataset", "inference",
+             "chain", "sweep", "cases", "evaluator", "outputs", "expect", "dem_name", "plugins"}
+
+
+def load_scenario(path: str | Path) -> Scenario:
+    """Parse and validate one scenario file."""
+    path = Path(path)
+    return parse_scenario(read_toml(path, "scenario file", ScenarioError), path)
+
+
+def parse_scenario(raw: dict[str, Any], path: Path) -> Scenario:
+    """Validate a decoded scenario table (``path`` names the file in messages and the scenario)."""
+    unknown = set(raw) - _TOP_KEYS
+    if unknown:
+        raise ScenarioError(f"{path}: unknown key(s) {', '.join(sorted(unknown))}; known: {', '.join(sorted(_TOP_KEYS))}")
+    kind = raw.get("kind", "inference")
+    if kind not in KINDS:
+        raise ScenarioError(f"{path}: kind must be one of {KINDS}, not {kind!r}")
+    for key in ("title",):
+        if key not in raw:
+            raise ScenarioError(f"{path}: missing key {key!r}")
+    chain = raw.get("chain", [])
+    for k, step in enumerate(chain):
+        if not isinstance(step, dict) or "step" not in step:
+            raise ScenarioError(f"{path}: chain entry {k + 1} needs a 'step' name")
+    sweep = raw.get("sweep", {})
+    for name, values in sweep.items():
+        if not isinstance(values, list) or not values:
+            raise ScenarioError(f"{path}: sweep.{name} must be a non-empty list")
+    cases = raw.get("cases", {})
+    for axis, entries in cases.items():
+        if not isinstance(entries, list) or not entries:
+            raise ScenarioError(f"{path}: cases.{axis} must be a non-empty array of tables ([[cases.{axis}]])")
+        for k, case in enumerate(entries):
+            if "label" not in case:
+                raise ScenarioError(f"{path}: cases.{axis} entry {k + 1} needs a 'label'")
+    if set(sweep) & set(cases):
+        raise ScenarioError(f"{path}: axis name(s) {set(sweep) & set(cases)} used both in sweep and cases")
+    clash = (set(sweep) | set(cases)) & RESERVED
+    if clash:
+        raise ScenarioError(f"{path}: axis name(s) {', '.join(sorted(clash))} are reserved result columns")
+    replicates = int(raw.get("replicates", 1))
+    if replicates < 1:
+        raise ScenarioError(f"{path}: replicates must be >= 1")
+    scenario = Scenario(
+        name=path.stem, path=path, kind=kind, title=raw["title"], paper_ref=raw.get("paper_ref", ""),
+        order=float(raw.get("order", 1e9)), description=raw.get("description", "").strip(),
+        seed=int(raw.get("seed", 0)), replicates=replicates, dataset=raw.get("dataset", ""),
+        inference=dict(raw.get("inference", {})), chain=chain, sweep=sweep, cases=cases,
+        evaluator=raw.get("evaluator", "inference"), outputs=dict(raw.get("outputs", {})),
+        expect=list(raw.get("expect", [])), raw=raw, plugins=tuple(_plugin_paths(raw.get("plugins", []), path)),
+    )
+    if kind == "inference":
+        import_plugins(scenario.plugins, path)
+        # every step, setting and output checked before any point runs
+        validate_scenario(scenario, expand(scenario, resolve=lambda name: name),
+                          resolve=lambda name: resolve_dataset_for(scenario, name))
+    return scenario
+
+
+def import_plugins(plugins: tuple[str, ...], where: Path | str = "") -> None:
+    """Import the modules or ``.py`` files a scenario names under ``plugins`` (their
+    decorators register steps, metrics or methods); relative paths are from ``where``'s folder."""
+    from ..registry import RegistrationError, _import_file
+
+    for name in plugins:
+        try:
+            if name.endswith(".py"):
+                path = Path(name)
+                if not path.is_absolute() and where:
+                    path = Path(where).parent / path
+                _import_file(path.resolve()) if path.is_file() else _missing(path)
+            else:
+                importlib.import_module(name)
+        except (ImportError, RegistrationError) as err:
+            raise ScenarioError(f"{where}: plugins: cannot import {name!r} ({type(err).__name__}: {err})") from None
+
+
+def _missing(path: Path) -> None:
+    raise ImportError(f"no file {path}")
+
+
+def _substitute(value: Any, env: dict[str, Any], where: str) -> Any:
+    """Replace "$var" (typed) and "${var}" inside text, recursively through lists and tables."""
+    if isinstance(value, dict):
+        return {k: _substitute(v, env, f"{where}.{k}") for k, v in value.items()}
+    if isinstance(value, list):
+        return [_substitute(v, env, where) for v in value]
+    if not isinstance(value, str) or "$" not in value:
+        return value
+
+    def lookup(name: str) -> Any:
+        if name not in env:
+            raise ScenarioError(f"{where}: unknown variable ${name}; defined: {', '.join(sorted(env)) or 'none'}")
+        return env[name]
+
+    whole = _VAR.fullmatch(value)
+    if whole:
+        return lookup(whole.group(1) or whole.group(2))
+    return _VAR.sub(lambda m: _text(lookup(m.group(1) or m.group(2))), value)
+
+
+def _text(v: Any) -> str:
+    return f"{v:g}" if isinstance(v, float) else str(v)
+
+
+def expand(scenario: Scenario, resolve=None, missing: dict[str, str] | None = None) -> list[Point]:
+    """All points: the Cartesian product of sweep values and case axes, times replicates.
+
+    ``resolve`` maps a dataset name to a path (default: the shipped datasets, or a path
+    relative to the scenario file). With a ``missing`` dict, cells whose dataset does not
+    exist are left out and recorded there (dataset name -> reason) instead of raising.
+    """
+    resolve = resolve or (lambda name: resolve_dataset_for(scenario, name))
+    sweep_axes = [[(name, v) for v in values] for name, values in scenario.sweep.items()]
+    case_axes = [[(axis, case) for case in cases] for axis, cases in scenario.cases.items()]
+    points = []
+    for combo in itertools.product(*sweep_axes, *case_axes):
+        env: dict[str, Any] = {}
+        labels: dict[str, Any] = {}
+        dataset, inference, chain = scenario.dataset, dict(scenario.inference), copy.deepcopy(scenario.chain)
+        appended: list[dict[str, Any]] = []
+        for axis, value in combo:
+            if isinstance(value, dict):  # a case
+                labels[axis] = value["label"]
+                env[axis] = value["label"]
+                for k, v in value.items():
+                    if k == "dataset":
+                        dataset = v
+                    elif k == "inference":
+                        inference.update(v)
+                    elif k == "chain":
+                        chain = copy.deepcopy(v)
+                    elif k == "chain_append":
+                        appended += copy.deepcopy(v)
+                    elif k != "label":
+                        env[k] = v
+            else:
+                labels[axis] = value
+                env[axis] = value
+        chain = chain + appended
+        where = f"{scenario.path}"
+        if not dataset:
+            raise ScenarioError(f"{where}: no dataset: set 'dataset' at the top or in every case")
+        dataset = _substitute(dataset, env, f"{where}: dataset")
+        inference = _substitute(inference, env, f"{where}: inference")
+        steps = []
+        for k, step in enumerate(_substitute(chain, env, f"{where}: chain")):
+            params = {p: v for p, v in step.items() if p != "step"}
+            steps.append((step["step"], params))
+        try:
+            path = str(resolve(dataset))
+        except UserError as err:
+            if missing is None:
+                raise
+            missing[dataset] = str(err)
+            continue
+        for rep in range(scenario.replicates):
+            points.append(Point(scenario=scenario.name, labels=labels, dataset=path, chain=tuple(steps),
+                                inference=inference, seed=scenario.seed, replicate=rep,
+                                evaluator=scenario.evaluator, contact_arrays=scenario.contact_arrays,
+                                plugins=scenario.plugins))
+    return points
+
+
+def _plugin_paths(plugins: Any, path: Path) -> list[str]:
+    """``plugins`` entries with ``.py`` paths made absolute (relative to the scenario file)."""
+    if isinstance(plugins, str) or not all(isinstance(p, str) for p in plugins):
+        raise ScenarioError(f"{path}: plugins must be a list of module names or .py paths")
+    return [str((path.parent / p).resolve()) if p.endswith(".py") and not Path(p).is_absolute() else p
+            for p in plugins]
+
+
+def resolve_dataset_for(scenario: Scenario, name: str) -> Path:
+    """A dataset path relative to the scenario file, else a shipped dataset name."""
+    from ..io.readers import resolve_dataset
+
+    local = (scenario.path.parent / name)
+    if (local / "dataset.json").is_file():
+        return local.resolve()
+    return resolve_dataset(name)
+
+
+def find_scenarios(folder: Path) -> list[Scenario]:
+    """Every scenario file of a folder, in the paper's order (``order`` key, then name)."""
+    scenarios = [load_scenario(p) for p in sorted(Path(folder).glob("*.toml"))]
+    return sorted(scenarios, key=lambda s: (s.order, s.name))
