@@ -278,6 +278,19 @@ CASES = [
      r"particles\.csv: 299 rows, but dataset\.json says counts\.particles = 591 \(a truncated"),
     ("csv text cell", lambda f: _to_csv(f, "contacts", lambda t: t.replace("0.4", "0.4x", 1)),
      r"contacts\.csv, line \d+ \(contact p=\d+, q=\d+\): column 'mu': '0\.4x' is not a number"),
+    # -- magnitudes, ground truth, virtual flags (issue 24)
+    ("force of 1e300", lambda f: edit(f, "contacts", _set("contacts", "fx", 4, 1e300)),
+     r"contacts\.parquet, row 5 \(contact p=\d+, q=-?\d+\): columns 'fx', 'fy', 'fz': \|f_i\| = 1e\+300 N, more than "
+     r"1e\+12 Pa on the cross-section of p"),
+    ("stress of 1e300", lambda f: edit(f, "particles", _set("particles", "s12", 2, -1e300)),
+     P + r": stress 1e\+300 Pa: more than 1e\+12 Pa in magnitude"),
+    ("all forces zero", lambda f: edit(f, "contacts", lambda c: c.assign(fx=0.0, fy=0.0, fz=0.0)),
+     r"contacts\.parquet: every contact force \(fx, fy, fz\) is 0: a ground-truth dataset needs the forces"),
+    ("virtual but loaded", lambda f: edit(f, "contacts", lambda c: c.assign(virtual=np.arange(len(c)) == 3)),
+     r"contacts\.parquet, row 4 \(contact p=\d+, q=-?\d+\): column 'virtual' is true, but the contact carries a "
+     r"force \(\|f_i\| = [\d.e+-]+ N\)"),
+    ("misspelt extra column", lambda f: edit(f, "contacts", lambda c: c.assign(fxx=c["fx"])),
+     r"contacts\.parquet: unknown column 'fxx' \(did you mean 'fx'\?\)"),
     # -- sign convention (issue 14, item 2)
     ("compression positive", _negate("particles", ["s11", "s22", "s33", "s23", "s13", "s12"]),
      r"particles\.parquet: the stresses are mostly tensile \(s11 \+ s22 \+ s33 > 0 for (\d+) of \1 particles.*"

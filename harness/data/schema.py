@@ -41,6 +41,10 @@ SIDECAR = "dataset.json"
 POINT_TOLERANCE = 0.75
 #: |n| must be 1 to within this
 UNIT_TOLERANCE = 1e-6
+#: the largest stress magnitude (Pa) a grain may carry, and that a contact force may put on
+#: the cross-section pi r_p^2 of its particle p: 1 TPa, about the Young's modulus of diamond
+#: (beyond it a value is a unit or overflow error, and its squares overflow in the solvers)
+MAX_STRESS_PA = 1e12
 _FORMATS = ("parquet", "csv")
 
 
@@ -72,8 +76,9 @@ SCHEMA: dict[str, tuple[Column, ...]] = {
         *_xyz("", "m", "centre; finite"),
         Column("radius", "float64", "m", "finite, > 0"),
         Column("volume", "float64", "m³", "finite, > 0"),
-        *(Column(s, "float64", "Pa", "Voigt order; finite or NaN (= missing); tension positive: "
-                 "a compressed packing has negative normal stresses", False, STRESS_RULE) for s in STRESS_COLUMNS),
+        *(Column(s, "float64", "Pa", f"Voigt order; finite or NaN (= missing), at most {MAX_STRESS_PA:g} Pa in magnitude; "
+                 "tension positive: a compressed packing has negative normal stresses", False, STRESS_RULE)
+          for s in STRESS_COLUMNS),
     ),
     "contacts": (
         Column("p", "int64", "", "a particle id"),
@@ -84,9 +89,11 @@ SCHEMA: dict[str, tuple[Column, ...]] = {
         *(Column(f"n{c}", "float64", "", "unit normal (to 1e-6) pointing into p; finite", False, NORMAL_RULE)
           for c in "xyz"),
         Column("mu", "float64", "", "friction coefficient used in the constraints; finite, >= 0"),
-        *_xyz("f", "N", "the force on p by q; all three or none (measured data); finite; repulsive "
-                        "(f . n > 0) for most contacts", required=False),
-        Column("virtual", "bool", "", "over-detected contact (true force 0)", required=False),
+        *_xyz("f", "N", f"the force on p by q; all three or none (measured data); finite, each at most "
+                        f"{MAX_STRESS_PA:g} Pa x pi r_p^2 in magnitude; not all zero; repulsive (f . n > 0) for most contacts",
+              required=False),
+        Column("virtual", "bool", "", "over-detected contact (true force 0: its fx, fy, fz must be 0)",
+               required=False),
     ),
     "walls": (
         Column("name", "string", "", "non-empty, unique"),
@@ -203,7 +210,7 @@ def _read(folder: Path, kind: str, counts: dict[str, int], required: bool = True
             raise DatasetError(f"{path}: missing column {absent[0]!r}{did_you_mean(absent[0], unknown)}; give all of "
                                f"{', '.join(group)} or none of them (then they are derived from the other columns)")
     for col in unknown:
-        hint = did_you_mean(col, [k for k in known if k not in frame.columns])
+        hint = did_you_mean(col, known)
         if hint:  # a probable misspelling of an optional column is an error, not a silent skip
             raise DatasetError(f"{path}: unknown column {col!r}{hint}")
         log.info("%s: column %r is not used", path, col)
@@ -380,6 +387,18 @@ def read_dataset(folder: str | Path, dataset_type: type):
         if len(force_cols) < 3:
             raise DatasetError(f"{ct.path}: give all of fx, fy, fz or none of them (found {', '.join(force_cols)})")
         force = np.column_stack([ct.numbers(c) for c in force_cols])
+        size = np.abs(force).max(axis=1)  # the largest component: no overflow in squaring 1e300
+        limit = MAX_STRESS_PA * np.pi * radius[p] ** 2
+        ct.fail(~(size <= limit), lambda r: f"columns 'fx', 'fy', 'fz': |f_i| = {size[r]:.3g} N, more than "
+                                            f"{MAX_STRESS_PA:g} Pa on the cross-section of p ({limit[r]:.3g} N): "
+                                            "a unit or overflow error?")
+        if not size.any():
+            raise DatasetError(f"{ct.path}: every contact force (fx, fy, fz) is 0: a ground-truth dataset needs "
+                               "the forces (leave the columns out for a dataset without ground truth)")
+        if virtual is not None:
+            ct.fail(virtual & (size > 0), lambda r: f"column 'virtual' is true, but the contact carries a force "
+                                                    f"(|f_i| = {size[r]:.3g} N); a virtual contact has a true force "
+                                                    "of 0")
 
     if stress is None:
         if force is None:
@@ -389,6 +408,10 @@ def read_dataset(folder: str | Path, dataset_type: type):
             stress = contact_stresses(centre, volume, p, q, point, force)
         pt.fail(~np.isfinite(stress).all(axis=1), "no stresses (s11 ... s12) in the file, and the ones derived "
                                                   "from the contact forces are not finite numbers")
+
+    big = np.abs(np.nan_to_num(stress)).max(axis=1) > MAX_STRESS_PA
+    pt.fail(big, lambda r: f"stress {show(float(np.nanmax(np.abs(stress[r]))))} Pa: more than {MAX_STRESS_PA:g} Pa "
+                           "in magnitude (a unit or overflow error?)")
 
     # ---- conventions
     error, warning = stress_sign_problem(stress)
