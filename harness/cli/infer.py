@@ -41,6 +41,9 @@ def register(subparsers) -> None:
     p.add_argument("--seed", type=int, default=0, help="seed of the noise generator")
     p.add_argument("--json", action="store_true", help="print the report as JSON")
     p.add_argument("--out", type=Path, help="write the inferred forces to this CSV file (contact, p, q, wall, fx, fy, fz in N)")
+    p.add_argument("--export", type=Path, metavar="DIR",
+                   help="write the force network for ParaView (particles.vtu, contacts.vtu) and OVITO "
+                        "(particles.dump, contacts.dump) into DIR, with true-vs-inferred errors when known")
     p.set_defaults(func=run)
 
 
@@ -89,6 +92,14 @@ def run(args: argparse.Namespace) -> int:
         forces_table(ds, result.forces_n).to_csv(_writable(args.out), index=False)
         summary["forces_csv"] = str(args.out.resolve())
         print(f"harness infer: wrote {ds.n_contacts} contact forces (N, on p by q) to {args.out.resolve()}",
+              file=sys.stderr)
+    if args.export is not None:
+        from ..report.export import export_evaluation, export_network
+
+        paths = (export_network(args.export, ds, result.forces_n, result.stress_pa) if result.evaluation is None
+                 else export_evaluation(args.export, result.evaluation))
+        summary["export"] = {k: str(v.resolve()) for k, v in paths.items()}
+        print(f"harness infer: wrote {', '.join(v.name for v in paths.values())} to {args.export.resolve()}",
               file=sys.stderr)
     if args.json:
         json.dump(jsonable(summary), sys.stdout, indent=2)

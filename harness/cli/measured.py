@@ -38,6 +38,10 @@ def register(subparsers) -> None:
                         "f_e_regression_best, theta_e_regression_best, A_interval, recommendation, "
                         "n_particles, n_contacts, n_missing_stresses (and details) as JSON")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--export", type=Path, metavar="DIR",
+                   help="also write the force network for ParaView (particles.vtu, contacts.vtu) and OVITO "
+                        "(particles.dump, contacts.dump) into DIR, lengths in the input's unit, with the "
+                        "Monte-Carlo magnitude_sd_n and direction_sd_deg per contact")
     p.set_defaults(func=run_infer)
 
     e = subparsers.add_parser(
@@ -99,6 +103,14 @@ def run_infer(args: argparse.Namespace) -> int:
         print(f"warning: {w}", file=sys.stderr)
     out = args.out or (args.folder / "inferred")
     paths = write_outputs(res, out)
+    if args.export is not None:
+        from ..report.export import export_network
+
+        mc = res.montecarlo
+        extra = {} if mc is None else {"magnitude_sd_n": mc.magnitude_sd_n, "direction_sd_deg": mc.direction_sd_deg}
+        exported = export_network(args.export, res.data.dataset, res.forces_n, res.inference.stress_pa,
+                                  length_unit_m=res.data.config.length_unit_m, extra_contact_fields=extra)
+        print(f"wrote {', '.join(v.name for v in exported.values())} to {args.export}", file=sys.stderr)
     summary = res.summary()
     if args.json:
         print(json.dumps(jsonable({**summary, "out": str(out)}), indent=2))
