@@ -10,6 +10,8 @@ import os
 import sys
 from pathlib import Path
 
+from .flags import whole
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     b = sub.add_parser(
@@ -27,7 +29,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     b.add_argument("--save-baseline", type=Path, metavar="PATH", help="also write the scorecard JSON here")
     b.add_argument("--out", type=Path, help="output folder (default: results/bench/<suite>)")
     b.add_argument("--json", action="store_true", help="print the scorecard as JSON")
-    b.add_argument("--jobs", "-j", type=_positive, default=os.cpu_count() or 1, help="points at once (default: all CPUs)")
+    b.add_argument("--jobs", "-j", type=whole(1), default=os.cpu_count() or 1, help="points at once (default: all CPUs)")
     b.add_argument("--executor", choices=("process", "serial", "dask"), default="process",
                    help="a local process pool (default), this process, or a Dask cluster")
     b.add_argument("--scheduler", help="dask scheduler address (default: a local cluster)")
@@ -43,13 +45,6 @@ def register(sub: argparse._SubParsersAction) -> None:
     m.add_argument("--json", action="store_true", help="print a JSON list")
     m.add_argument("--all", action="store_true", help="also perturbations, metrics and dataset readers")
     m.set_defaults(func=_methods)
-
-
-def _positive(text: str) -> int:
-    n = int(text)
-    if n < 1:
-        raise argparse.ArgumentTypeError(f"must be >= 1, not {n}")
-    return n
 
 
 def _methods(args) -> int:

@@ -9,6 +9,7 @@ from pathlib import Path
 from ..data.dataset import Dataset
 
 from ..io.readers import SHIPPED, read_dataset, resolve_dataset  # noqa: F401 -- resolve_dataset: kept importable here
+from .flags import whole
 
 
 def dataset_info(ds: Dataset) -> dict:
@@ -79,7 +80,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                             description="Run (or take from the cache) every LIGGGHTS run listed in "
                             "liggghts_inputs/datasets.toml and write its stages to datasets/.")
     build.add_argument("--out", type=Path, default=SHIPPED, help="datasets folder (default: the shipped datasets/)")
-    build.add_argument("--jobs", type=int, default=2, help="LIGGGHTS runs at once")
+    build.add_argument("--jobs", type=whole(1), default=2, help="LIGGGHTS runs at once")
     build.add_argument("--only", help="only runs whose dataset names contain this text (no match: an error)")
     build.add_argument("--cache", type=Path, default=None,
                        help="LIGGGHTS run cache (default: $HARNESS_DEM_CACHE or ./runs)")
@@ -89,7 +90,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                             "cluster of --jobs workers)")
     build.add_argument("--scheduler", metavar="ADDRESS", help="dask scheduler, e.g. tcp://HOST:8786 (workers must "
                        "see --out and --cache)")
-    build.add_argument("--np", type=int, default=1, dest="n_procs", help="MPI ranks of each LIGGGHTS run")
+    build.add_argument("--np", type=whole(1), default=1, dest="n_procs", help="MPI ranks of each LIGGGHTS run")
     build.set_defaults(func=_build)
     ds.set_defaults(func=lambda args: ds.print_help() or 2)
 

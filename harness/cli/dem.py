@@ -7,6 +7,7 @@ import json
 from pathlib import Path
 
 from ..dem.config import GEOMETRIES, DemConfig
+from .flags import real, whole
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -21,15 +22,15 @@ def register(sub: argparse._SubParsersAction) -> None:
     run.add_argument("--config", type=Path, help="TOML file of DemConfig fields (a [dem] table or top level)")
     run.add_argument("--geometry", choices=GEOMETRIES,
                      help="uniaxial (one servo wall) or triaxial (three); default: the config's (uniaxial)")
-    run.add_argument("--pressure", type=float, nargs="+", metavar="PA", help="target pressure(s), Pa, in stages")
-    run.add_argument("--n-particles", type=int, metavar="N", help="number of spheres (default 591, the paper's)")
-    run.add_argument("--youngs-modulus", type=float, metavar="PA", help="Young's modulus E, Pa (default 1e9)")
-    run.add_argument("--size-ratio", type=float, help="bidisperse radius ratio (1 = monodisperse)")
-    run.add_argument("--box-edge", type=float, metavar="M", help="edge of the initial cubic box, m (default 0.01)")
-    run.add_argument("--seed", type=int, help="seed of the particle insertion (a retry adds 1)")
-    run.add_argument("--np", type=int, default=1, dest="n_procs", help="MPI ranks (mpirun -np N)")
-    run.add_argument("--timeout", type=float, default=3600.0, metavar="S", help="per LIGGGHTS attempt")
-    run.add_argument("--attempts", type=int, default=3, help="relax-longer and reseeded retries in all")
+    run.add_argument("--pressure", type=real(above=0), nargs="+", metavar="PA", help="target pressure(s), Pa, in stages")
+    run.add_argument("--n-particles", type=whole(1), metavar="N", help="number of spheres (default 591, the paper's)")
+    run.add_argument("--youngs-modulus", type=real(above=0), metavar="PA", help="Young's modulus E, Pa (default 1e9)")
+    run.add_argument("--size-ratio", type=real(above=0), help="bidisperse radius ratio (1 = monodisperse)")
+    run.add_argument("--box-edge", type=real(above=0), metavar="M", help="edge of the initial cubic box, m (default 0.01)")
+    run.add_argument("--seed", type=whole(0), help="seed of the particle insertion (a retry adds 1)")
+    run.add_argument("--np", type=whole(1), default=1, dest="n_procs", help="MPI ranks (mpirun -np N)")
+    run.add_argument("--timeout", type=real(above=0), default=3600.0, metavar="S", help="per LIGGGHTS attempt")
+    run.add_argument("--attempts", type=whole(1), default=3, help="relax-longer and reseeded retries in all")
     run.add_argument("--cache", type=Path, default=None,
                      help="run cache folder: a run lands in <cache>/<key>/, its datasets in stage<k>/ "
                      "(default: $HARNESS_DEM_CACHE or ./runs)")
@@ -49,13 +50,13 @@ def register(sub: argparse._SubParsersAction) -> None:
                       help="preparation protocols to compare (default: all)")
     prot.add_argument("--geometries", nargs="+", choices=GEOMETRIES, default=list(GEOMETRIES),
                       help="geometries (default: both)")
-    prot.add_argument("--seeds", nargs="+", type=int, default=[1], help="DEM seeds")
-    prot.add_argument("--noise-seeds", nargs="+", type=int, default=[0, 1, 2], help="stress-noise seeds")
-    prot.add_argument("--jobs", type=int, default=2, help="LIGGGHTS runs at once")
+    prot.add_argument("--seeds", nargs="+", type=whole(0), default=[1], help="DEM seeds")
+    prot.add_argument("--noise-seeds", nargs="+", type=whole(0), default=[0, 1, 2], help="stress-noise seeds")
+    prot.add_argument("--jobs", type=whole(1), default=2, help="LIGGGHTS runs at once")
     prot.add_argument("--executor", choices=("process", "serial", "dask"), default="process",
                       help="where the runs go: a local process pool (default), this process, or a Dask cluster")
     prot.add_argument("--scheduler", metavar="ADDRESS", help="dask scheduler address")
-    prot.add_argument("--np", type=int, default=1, dest="n_procs", help="MPI ranks of each LIGGGHTS run")
+    prot.add_argument("--np", type=whole(1), default=1, dest="n_procs", help="MPI ranks of each LIGGGHTS run")
     prot.add_argument("--cache", type=Path, default=None, help="run cache (default ./runs)")
     prot.add_argument("--cached-only", action="store_true", help="start no LIGGGHTS run; report what is cached")
     prot.add_argument("--out", type=Path, default=Path("results/dem_protocols"),

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from pathlib import Path
 
@@ -16,6 +17,7 @@ from ..data.sign_convention import SignConventionError, vanishing_forces_problem
 from ..inference.api import InferenceSettings, infer
 from ..inference.problem import DEFAULT_LAMBDA
 from ..files import jsonable
+from .flags import real, whole
 
 
 def register(subparsers) -> None:
@@ -25,20 +27,20 @@ def register(subparsers) -> None:
     p.add_argument("--method", type=int, choices=(1, 2, 3), default=3,
                    help="1: stresses only; 2: equilibrium as a weighted term; 3: the paper's (default)")
     p.add_argument("--norm", type=int, choices=(1, 2), default=2, help="norm j of Eq. 12")
-    p.add_argument("--lambda", dest="lam", type=float, default=None,
+    p.add_argument("--lambda", dest="lam", type=real(above=0), default=None,
                    help="weight of the equilibrium term (default 1; not for method 1); --json shows the value used")
     p.add_argument("--objective", choices=("norm", "squared"), default="norm",
                    help="norm: the literal sum of unsquared norms of Eq. 12 (default); squared: the Gaussian QP")
     p.add_argument("--cone", choices=("soc", "pyramid"), default="soc",
                    help="friction constraint: exact Coulomb cone (soc, default) or a pyramid of --facets facets")
-    p.add_argument("--facets", type=int, default=8, help="pyramid facets")
+    p.add_argument("--facets", type=whole(3), default=8, help="pyramid facets")
     p.add_argument("--solver", default="auto",
                    help="solver back-end: auto (default: the structured interior point ipm for methods 2 "
                         "and 3 with 2-norms and cones, Clarabel otherwise), ipm, clarabel, cvxpy, osqp (QPs)")
-    p.add_argument("--tol", type=float, default=1e-8, help="solver tolerance, gap and feasibility (default 1e-8)")
-    p.add_argument("--stress-noise", type=float, default=0.0, metavar="SCALE",
+    p.add_argument("--tol", type=real(above=0, hi=0.1), default=1e-8, help="solver tolerance, gap and feasibility (default 1e-8)")
+    p.add_argument("--stress-noise", type=real(0), default=0.0, metavar="SCALE",
                    help="add Gaussian stress noise (std E*1e-4 diag, E*5e-5 off-diag) x SCALE")
-    p.add_argument("--seed", type=int, default=0, help="seed of the noise generator")
+    p.add_argument("--seed", type=whole(0), default=0, help="seed of the noise generator")
     p.add_argument("--json", action="store_true", help="print the report as JSON")
     p.add_argument("--out", type=Path, help="write the inferred forces to this CSV file (contact, p, q, wall, fx, fy, fz in N)")
     p.add_argument("--export", type=Path, metavar="DIR",
@@ -56,9 +58,15 @@ def forces_table(ds: Dataset, forces_n: np.ndarray) -> pd.DataFrame:
 
 
 def _writable(path: Path) -> Path:
+    """``path`` checked before the solve: not a folder, its folder made (an existing file is replaced)."""
     if path.is_dir():
         raise UserError(f"--out {path}: a folder; give a file name such as {path / 'forces.csv'}")
-    path.parent.mkdir(parents=True, exist_ok=True)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise UserError(f"--out {path}: cannot make its folder ({err.strerror})") from None
+    if not os.access(path.parent, os.W_OK) or (path.exists() and not os.access(path, os.W_OK)):
+        raise UserError(f"--out {path}: not writable")
     return path
 
 
@@ -67,10 +75,9 @@ def run(args: argparse.Namespace) -> int:
     from ..data.perturbations import add_stress_noise
     from ..io.readers import read_dataset
 
+    out = None if args.out is None else _writable(args.out)  # before the solve, not after it
     ds = read_dataset(args.dataset)
     if args.stress_noise:
-        if args.stress_noise < 0:
-            raise UserError("--stress-noise must be >= 0")
         ds = add_stress_noise(ds, args.stress_noise, np.random.default_rng(args.seed))
     if args.lam is not None and args.method == 1:
         raise UserError("--lambda weighs the equilibrium term of methods 2 and 3; method 1 has none")
@@ -89,7 +96,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"harness infer: warning: {summary['n_unknowns']} unknowns > {summary['n_equations']} equations: "
               "even exact stresses do not pin these forces (many force sets fit equally well)", file=sys.stderr)
     if args.out is not None:
-        forces_table(ds, result.forces_n).to_csv(_writable(args.out), index=False)
+        forces_table(ds, result.forces_n).to_csv(out, index=False)
         summary["forces_csv"] = str(args.out.resolve())
         print(f"harness infer: wrote {ds.n_contacts} contact forces (N, on p by q) to {args.out.resolve()}",
               file=sys.stderr)

@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 
 from ..errors import UserError
+from .flags import real, whole
 
 INFER_HELP = """\
 Infer the contact forces of a measured-data folder and estimate their errors without
@@ -29,9 +30,9 @@ def register(subparsers) -> None:
     p = subparsers.add_parser("infer-measured", help="infer forces of measured data, with error estimates",
                               description=INFER_HELP, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("folder", metavar="DIR", type=Path, help="measured-data folder")
-    p.add_argument("--replicates", type=int, default=20, metavar="N",
+    p.add_argument("--replicates", type=whole(0), default=20, metavar="N",
                    help="Monte-Carlo replicates (default 20; 0 skips the Monte-Carlo estimate)")
-    p.add_argument("--seed", type=int, default=0, metavar="S", help="seed of the Monte-Carlo noise (default 0)")
+    p.add_argument("--seed", type=whole(0), default=0, metavar="S", help="seed of the Monte-Carlo noise (default 0)")
     p.add_argument("--out", type=Path, metavar="DIR", help="output folder (default DIR/inferred)")
     p.add_argument("--json", action="store_true",
                    help="print A, f_e_regression, theta_e_regression, f_e_montecarlo, theta_e_montecarlo, "
@@ -53,11 +54,11 @@ def register(subparsers) -> None:
     e.add_argument("--format", choices=("csv", "parquet"), default="csv", help="table format (default csv)")
     e.add_argument("--length-unit", default="m", help="length unit of the tables (default m)")
     e.add_argument("--stress-unit", default="Pa", help="stress unit of the tables and of E (default Pa)")
-    e.add_argument("--stress-noise", type=float, default=0.0, metavar="SCALE",
+    e.add_argument("--stress-noise", type=real(0), default=0.0, metavar="SCALE",
                    help="add stress noise (sd E*1e-4 diagonal, E*5e-5 shear) x SCALE before writing")
-    e.add_argument("--missing-stresses", type=float, default=0.0, metavar="FRACTION",
+    e.add_argument("--missing-stresses", type=real(0, hi=1), default=0.0, metavar="FRACTION",
                    help="blank the stresses of this fraction of particles")
-    e.add_argument("--seed", type=int, default=0, help="seed of the noise and of the missing stresses")
+    e.add_argument("--seed", type=whole(0), default=0, help="seed of the noise and of the missing stresses")
     e.set_defaults(func=run_export)
 
     v = subparsers.add_parser(
@@ -68,14 +69,14 @@ def register(subparsers) -> None:
                     "estimate to trust per band of A, which infer-measured prints) and rewrites the generated "
                     "summary in docs/measured_data.md. Uses the fit of results/fig17 (run `harness run fig17` "
                     "first) or, without it, its own cached fit.")
-    v.add_argument("--replicates", type=int, default=8, help="Monte-Carlo replicates per dataset (default 8)")
+    v.add_argument("--replicates", type=whole(1), default=8, help="Monte-Carlo replicates per dataset (default 8)")
     v.add_argument("--refit", action="store_true",
                    help="recompute the regression on A from the shipped grid (else use the cached fit)")
     v.add_argument("--out", type=Path, default=None, help="output folder (default results/measured_validation)")
     v.add_argument("--sweep", metavar="DATASET", default=None,
                    help="validate on one dataset with the noise scaled so that A spans 1e-3..1e2 "
                         "(when the grid is not built); 'small80' is the 80-sphere packing of tests/data")
-    v.add_argument("--workers", type=int, default=None, help="processes (default: CPU count)")
+    v.add_argument("--workers", type=whole(1), default=None, help="processes (default: CPU count)")
     v.add_argument("--no-progress", action="store_true", help="no progress bar")
     v.set_defaults(func=run_validate)
 

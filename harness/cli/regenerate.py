@@ -6,6 +6,7 @@ import argparse
 import time
 
 from .dataset import SHIPPED, shipped_datasets
+from .flags import whole
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -14,7 +15,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                        "datasets, then write results/README.md. With --rebuild-datasets, first re-run LIGGGHTS for "
                        "the shipped datasets (cached; long).")
     p.add_argument("--rebuild-datasets", action="store_true", help="re-run LIGGGHTS for datasets/ first")
-    p.add_argument("--jobs", type=int, default=2, help="parallel workers")
+    p.add_argument("--jobs", type=whole(1), default=2, help="parallel workers")
     p.set_defaults(func=_regenerate)
 
 

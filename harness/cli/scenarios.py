@@ -14,6 +14,7 @@ from ..sweep.cache import PointCache, cache_dir
 from ..sweep.overrides import apply_overrides, describe, parse_assignment
 from ..report.regenerate import DEFAULT_RESULTS, DEFAULT_SCENARIOS, run_scenarios
 from ..sweep.spec import Scenario, find_scenarios, load_scenario
+from .flags import real, whole
 
 
 def _results_dir(args) -> Path:
@@ -26,15 +27,8 @@ def _common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--scenarios-dir", type=Path, default=DEFAULT_SCENARIOS, help="folder of scenario files")
 
 
-def _jobs(text: str) -> int:
-    n = int(text)
-    if n < 1:
-        raise argparse.ArgumentTypeError(f"must be >= 1, not {n}")
-    return n
-
-
 def _run_options(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--jobs", "-j", type=_jobs, default=os.cpu_count() or 1, help="points at once (default: all CPUs)")
+    p.add_argument("--jobs", "-j", type=whole(1), default=os.cpu_count() or 1, help="points at once (default: all CPUs)")
     p.add_argument("--executor", choices=("process", "serial", "dask"), default="process",
                    help="where points run: a local process pool (default), this process, or a Dask cluster")
     p.add_argument("--scheduler", help="dask scheduler address (default: a local cluster of --jobs workers)")
@@ -80,11 +74,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     cmp_.add_argument("--only", nargs="+", metavar="SCENARIO", help="only these scenarios")
     cmp_.add_argument("--metrics", nargs="+", metavar="METRIC",
                       help="only these metrics (names or globs, e.g. f_e 'theta_e*' 'sigma_e_*')")
-    cmp_.add_argument("--k", type=float, default=1.0, help="a move must exceed k replicate sd (default 1)")
-    cmp_.add_argument("--rtol", type=float, default=1e-3,
+    cmp_.add_argument("--k", type=real(0), default=1.0, help="a move must exceed k replicate sd (default 1)")
+    cmp_.add_argument("--rtol", type=real(0), default=1e-3,
                       help="... plus this fraction of the larger mean (default 1e-3), plus the metric's absolute floor")
-    cmp_.add_argument("--top", type=int, default=10, help="largest moves listed (default 10; 0: all)")
-    cmp_.add_argument("--time-tol", type=float, default=0.5,
+    cmp_.add_argument("--top", type=whole(0), default=10, help="largest moves listed (default 10; 0: all)")
+    cmp_.add_argument("--time-tol", type=real(0), default=0.5,
                       help="with --set: slower when the median same-run solve-time ratio exceeds 1 + this (default 0.5)")
     cmp_.add_argument("--no-timing", action="store_true",
                       help="with --set: do not rerun the unchanged settings for the same-run timing (uses the cache)")

@@ -19,6 +19,33 @@ from .attempts import solve_with_fallback
 log = logging.getLogger(__name__)
 
 
+def _number(x: Any) -> bool:
+    return isinstance(x, (int, float, np.integer, np.floating)) and not isinstance(x, (bool, np.bool_)) \
+        and bool(np.isfinite(x))
+
+
+def _integer(x: Any) -> bool:
+    return isinstance(x, (int, np.integer)) and not isinstance(x, (bool, np.bool_))
+
+
+#: the type and range of every InferenceSettings field, checked when the settings are made (a
+#: scenario's [inference] table, `harness infer` flags, a bench suite): (test, rule for the message)
+SETTING_RULES: dict[str, tuple[Any, str]] = {
+    "method": (lambda x: _integer(x) and x in (1, 2, 3), "1, 2 or 3"),
+    "norm": (lambda x: _integer(x) and x in (1, 2), "1 or 2"),
+    "lam": (lambda x: x is None or (_number(x) and x > 0), "a finite number > 0 (or left out: the method's default)"),
+    "objective": (lambda x: x in ("norm", "squared"), "'norm' or 'squared'"),
+    "cone": (lambda x: x in ("soc", "pyramid"), "'soc' or 'pyramid'"),
+    "facets": (lambda x: _integer(x) and x >= 3, "an integer >= 3"),
+    "solver": (lambda x: isinstance(x, str) and x != "", "a back-end name"),
+    "tol": (lambda x: _number(x) and 0 < x <= 0.1, "a finite number in (0, 0.1]"),
+    "max_iter": (lambda x: x is None or (_integer(x) and x >= 1), "an integer >= 1 (or left out)"),
+    "solver_options": (lambda x: isinstance(x, tuple) and all(isinstance(kv, tuple) and len(kv) == 2
+                                                            and isinstance(kv[0], str) for kv in x),
+                       "a table of back-end keywords"),
+}
+
+
 @dataclass(frozen=True)
 class InferenceSettings:
     """What to solve and how. ``lam`` None means the method's default (1; none for
@@ -36,6 +63,12 @@ class InferenceSettings:
     tol: float = 1e-8
     max_iter: int | None = None
     solver_options: tuple[tuple[str, Any], ...] = ()
+
+    def __post_init__(self) -> None:
+        for name, (ok, rule) in SETTING_RULES.items():
+            value = getattr(self, name)
+            if not ok(value):
+                raise UserError(f"{name} = {value!r}: must be {rule}")
 
     def to_dict(self) -> dict[str, Any]:
         d = asdict(self)
