@@ -49,12 +49,21 @@ def _fsync_dir(folder: Path) -> None:
             os.close(fd)
 
 
+def umask() -> int:
+    """The process's file-mode creation mask (read by setting it and putting it back)."""
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
 def atomic_write_bytes(path: str | Path, data: bytes) -> Path:
-    """Write ``data`` to ``path`` via a temporary sibling, fsync, os.replace."""
+    """Write ``data`` to ``path`` via a temporary sibling, fsync, os.replace. The file gets the
+    mode of a plain ``open`` (0666 less the umask), not mkstemp's 0600."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.tmp-")
     try:
+        os.fchmod(fd, 0o666 & ~umask())
         with os.fdopen(fd, "wb") as fh:
             fh.write(data)
             fh.flush()
@@ -97,7 +106,8 @@ def _recover(target: Path) -> None:
 
 @contextlib.contextmanager
 def atomic_folder(target: str | Path) -> Iterator[Path]:
-    """Yield an empty temporary sibling folder; on success it replaces ``target`` whole.
+    """Yield an empty temporary sibling folder; on success it replaces ``target`` whole, with
+    the mode of a plain ``mkdir`` (0777 less the umask), not mkdtemp's 0700.
 
     On an exception the temporary is removed and ``target`` is left as it was.
     """
@@ -107,6 +117,7 @@ def atomic_folder(target: str | Path) -> Iterator[Path]:
     sweep_temporaries(target.parent, target.name)
     tmp = Path(tempfile.mkdtemp(dir=target.parent, prefix=f".{target.name}.tmp-"))
     try:
+        tmp.chmod(0o777 & ~umask())
         yield tmp
         for f in tmp.rglob("*"):
             if f.is_file():

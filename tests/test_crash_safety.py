@@ -200,3 +200,16 @@ def test_the_point_cache_sweeps_old_temporaries_and_keeps_fresh_ones(tmp_path):
     PointCache(tmp_path)
     assert not old.exists() and fresh.exists()
     assert not list(tmp_path.rglob(".ab12*"))  # put left no temporary of its own
+
+
+def test_files_and_folders_get_the_users_umask(tmp_path):
+    """mkstemp and mkdtemp make 0600 and 0700; the atomic writers give what open and mkdir would."""
+    old = os.umask(0o027)
+    try:
+        atomic_write_text(tmp_path / "a.txt", "x")
+        with atomic_folder(tmp_path / "folder") as tmp:
+            (tmp / "b.txt").write_text("y")
+    finally:
+        os.umask(old)
+    assert (tmp_path / "a.txt").stat().st_mode & 0o777 == 0o640
+    assert (tmp_path / "folder").stat().st_mode & 0o777 == 0o750
