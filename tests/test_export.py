@@ -181,3 +181,25 @@ def test_infer_measured_export_reads_back(tmp_path):
     kind, count, atoms = read_dump(out / "particles.dump")
     assert count == ds.n_particles + ds.is_wall_contact.sum()
     np.testing.assert_array_equal(atoms["withheld"][: ds.n_particles], withheld)
+
+
+def test_force_network_pictures(tmp_path):
+    import matplotlib.image as mpimg
+
+    from harness.inference.api import infer
+    from harness.report.force_networks import write_force_networks
+    from harness.report.readme import force_networks_section
+
+    out = tmp_path / "force_networks"
+    record = write_force_networks(out, datasets=[DATASET], seed=3)
+    image = mpimg.imread(out / f"{DATASET}.png")
+    assert image.ndim == 3 and image.shape[0] > 400 and image[..., :3].std() > 0.05  # drawn, not blank
+    again = infer(add_stress_noise(read_dataset(DATASET), 1.0, np.random.default_rng(3)))
+    assert record["solves"][DATASET]["f_e"] == pytest.approx(again.metrics["f_e"], rel=1e-6)  # same solve
+    ev = again.evaluation
+    assert record["config"]["colour_max"] == pytest.approx(np.percentile(ev.contact_arrays()["f_e_norm"], 99), rel=1e-6)
+    written = json.loads((out / "provenance.json").read_text())
+    assert written["config"]["seed"] == 3 and written["config"]["settings"]["method"] == 3
+    assert written["git_commit"] and written["versions"]["numpy"] == np.__version__
+    section = "\n".join(force_networks_section(tmp_path))
+    assert f"(force_networks/{DATASET}.png)" in section and "seed 3" in section

@@ -23,6 +23,7 @@ COMMAND_MODULES = (
     "harness.cli.scenarios",
     "harness.cli.measured",
     "harness.cli.bench",
+    "harness.cli.figures",
     "harness.cli.regenerate",
 )
 

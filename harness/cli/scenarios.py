@@ -207,6 +207,9 @@ def regenerate_all(jobs: int = 2, results_dir: Path | None = None, scenarios_dir
     results_dir = Path(results_dir or os.environ.get("HARNESS_RESULTS_DIR") or DEFAULT_RESULTS)
     code, regen = execute_run(resolve_scenarios([], True, scenarios_dir), results_dir, args)
     _write_run_all(results_dir, regen, args)
+    from ..report.force_networks import write_force_networks
+
+    print(f"wrote {len(write_force_networks(results_dir / 'force_networks')['files'])} force-network figures")
     print(f"wrote {write_report(results_dir, scenarios_dir, results_dir / 'README.md')}")
     return code
 

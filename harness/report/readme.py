@@ -45,7 +45,8 @@ def _settings(s: Scenario) -> list[str]:
     lines.append(f"- perturbation chain: {chain}")
     inf = ", ".join(f"{k}={v}" for k, v in s.inference.items()) or "defaults"
     lines.append(f"- inference: {inf} (defaults: method 3, j = 2, lambda = 1, sum of unsquared norms, "
-                 "exact second-order cone, Clarabel)")
+                 "exact second-order cone, solver auto: the structured interior point ipm where it applies, "
+                 "Clarabel otherwise)")
     lines.append(f"- replicates: {s.replicates}, seed: {s.seed}")
     return [x for x in lines if x]
 
@@ -176,8 +177,27 @@ def write_report(results_dir: Path, scenarios_dir: Path, out: Path) -> Path:
     head += [f"- [{s.paper_ref or s.name}: {s.title}](#{_anchor(s)})" for s in scenarios] + [""]
     body = [scenario_section(s, results_dir / s.name, comparison) for s in scenarios]
     body += [published_differences_section(results_dir, comparison), not_optimal_section(scenarios, results_dir)]
+    body += force_networks_section(results_dir)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text("\n".join(head + body))
+    return out
+
+
+def force_networks_section(results_dir: Path) -> list[str]:
+    """The pictures of results/force_networks/ (harness force-networks), when they exist."""
+    record = _load(results_dir / "force_networks", "provenance.json")
+    if not record:
+        return []
+    cfg = record["config"]
+    out = ["## Where the errors are: force networks", "",
+           f"Each contact of a base packing as a line, coloured by the error of its inferred force magnitude "
+           f"||f| - |f_GT|| / <|f_GT|> (one colour scale, up to {cfg['colour_max']:.3g}) and as wide as its "
+           f"true force; method 3 under the paper's stress noise x {cfg['noise_scale']:g}, seed {cfg['seed']} "
+           f"(`harness force-networks`; `harness infer NAME --stress-noise {cfg['noise_scale']:g} --seed "
+           f"{cfg['seed']} --export DIR` writes the same network for ParaView and OVITO).", ""]
+    for name in cfg["datasets"]:
+        s = record["solves"][name]
+        out += [f"![{name}: f_e {s['f_e']:.3f}, theta_e {s['theta_e_deg']:.1f} deg](force_networks/{name}.png)", ""]
     return out
 
 
