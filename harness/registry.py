@@ -443,13 +443,23 @@ def _perturbation_contract(name: str, obj: Any, caps: dict[str, Any]) -> dict[st
 
 
 METRIC_FIELDS = ("unit", "label")
+#: what "better" means for a metric: lower, higher, closer to zero (a signed error), or
+#: nothing (the metric describes the input, e.g. a count of contacts)
+DIRECTIONS = ("lower", "higher", "zero", "none")
+#: default absolute floor of a move, per unit: the solver-invariance tolerances (a solver or
+#: formulation change alone moves a metric by less; shared/spec/benchmarks.md)
+DEFAULT_FLOORS = {"1": 1e-4, "deg": 0.05, "count": 0.5}
 
 
 def _metric_contract(name: str, obj: Any, caps: dict[str, Any]) -> dict[str, Any]:
     """fn(evaluation) -> float, with ``unit`` and ``label`` (plot label); ``by_class``
     (optional) a name template with "{cls}" for the strength-class variants, e.g.
-    "theta_e{cls}_deg" -> theta_e_deg, theta_e_strong_deg, theta_e_strong2_deg;
-    ``lower_is_better`` (default True) gives the direction for regression checks."""
+    "theta_e{cls}_deg" -> theta_e_deg, theta_e_strong_deg, theta_e_strong2_deg. The facts
+    every report and regression check reads: ``direction`` (one of DIRECTIONS, default
+    "lower"), ``percent`` (shown in percent in the paper-style tables, default False),
+    ``floor`` (the smallest change, in the metric's unit, that counts as a move; default by
+    unit, DEFAULT_FLOORS, else 0) and ``exact`` (the level below which |value| is an exact
+    answer, e.g. 1e-8 for f_e; default None: no such level)."""
     sig = _params(obj, name)
     required = [p for p in sig.parameters.values() if p.default is p.empty
                 and p.kind in (p.POSITIONAL_ONLY, p.POSITIONAL_OR_KEYWORD)]
@@ -464,7 +474,18 @@ def _metric_contract(name: str, obj: Any, caps: dict[str, Any]) -> dict[str, Any
             raise RegistrationError(f"by_class={tmpl!r} must contain '{{cls}}' and give {name!r} for cls=''")
         if "select" not in sig.parameters:
             raise RegistrationError("a metric with by_class takes a keyword 'select' (the class's contact mask)")
-    caps.setdefault("lower_is_better", True)
+    if "lower_is_better" in caps:
+        raise RegistrationError("lower_is_better= is replaced by direction= (one of " + ", ".join(DIRECTIONS) + ")")
+    if caps.setdefault("direction", "lower") not in DIRECTIONS:
+        raise RegistrationError(f"direction={caps['direction']!r}; choose from {', '.join(DIRECTIONS)}")
+    if not isinstance(caps.setdefault("percent", False), bool):
+        raise RegistrationError(f"percent={caps['percent']!r} must be True or False")
+    floor = caps.setdefault("floor", DEFAULT_FLOORS.get(caps["unit"], 0.0))
+    if isinstance(floor, bool) or not isinstance(floor, (int, float)) or not floor >= 0:
+        raise RegistrationError(f"floor={floor!r} must be a number >= 0 (in the metric's unit)")
+    exact = caps.setdefault("exact", None)
+    if exact is not None and (isinstance(exact, bool) or not isinstance(exact, (int, float)) or not exact > 0):
+        raise RegistrationError(f"exact={exact!r} must be None or a number > 0 (in the metric's unit)")
     return caps
 
 

@@ -14,6 +14,7 @@ import pytest
 
 from harness.cli.main import main
 from harness.errors import UserError
+from harness.inference.metrics import metric_facts
 from harness.report.compare import compare_results, direction, floor
 from harness.sweep.evaluate import PointResult
 from harness.sweep.overrides import apply_overrides, parse_assignment
@@ -174,17 +175,42 @@ def _write(folder: Path, frame: pd.DataFrame) -> None:
     frame.to_csv(folder / "s" / "aggregate.csv", index=False)
 
 
-def test_spread_free_cells_are_judged_against_the_absolute_floor(tmp_path):
+def test_spread_free_cells_are_judged_against_the_registered_floor(tmp_path):
     assert direction("f_e") == direction("sigma_e_w_12") == "lower" and direction("f_se") == "zero"
-    assert direction("n_contacts") == "none" and floor("f_e") == 1e-6 and floor("theta_e_deg") == 1e-4
-    _write(tmp_path / "b", _frame(1e-10, np.nan))
-    _write(tmp_path / "f", _frame(5e-7, np.nan))  # below the 1e-6 floor of a fraction: not a move
+    assert direction("n_contacts") == direction("zeroed_fraction") == "none"
+    assert floor("f_e") == metric_facts("f_e").floor and floor("theta_e_deg") == metric_facts("theta_e_deg").floor
+    fe = floor("f_e")
+    _write(tmp_path / "b", _frame(0.01, np.nan))
+    _write(tmp_path / "f", _frame(0.01 + 0.5 * fe, np.nan))  # below the floor of a fraction: not a move
     assert compare_results(tmp_path / "b", tmp_path / "f", ["s"]).moves == []
-    _write(tmp_path / "g", _frame(3e-6, np.nan, n_contacts=101))
+    _write(tmp_path / "g", _frame(0.01 + 3 * fe, np.nan, n_contacts=101))
     cmp = compare_results(tmp_path / "b", tmp_path / "g", ["s"])
     assert [(m.metric, m.verdict) for m in cmp.moves] == [("f_e", "worse"), ("n_contacts", "changed")]
     assert "no replicate spread" in cmp.moves[0].describe() and "inf" not in cmp.moves[0].describe()
     assert "solve_time_s" not in cmp.tally  # timings never compared across runs
+
+
+def test_a_cell_leaving_the_exact_level_moves_whatever_the_floor(tmp_path):
+    exact = metric_facts("f_e").exact
+    assert 2.1e-7 < floor("f_e") and 6.7e-12 < exact < 2.1e-7  # the case of issue 22
+    _write(tmp_path / "b", _frame(6.7e-12, np.nan))
+    _write(tmp_path / "f", _frame(2.1e-7, np.nan))
+    assert [(m.metric, m.verdict) for m in compare_results(tmp_path / "b", tmp_path / "f", ["s"]).moves] == [
+        ("f_e", "worse")]
+    assert [(m.metric, m.verdict) for m in compare_results(tmp_path / "f", tmp_path / "b", ["s"]).moves] == [
+        ("f_e", "better")]
+    _write(tmp_path / "g", _frame(0.5 * exact, np.nan))  # both at the exact level: rounding, not a move
+    assert compare_results(tmp_path / "b", tmp_path / "g", ["s"]).moves == []
+
+
+def test_count_columns_do_not_name_the_cell(tmp_path):
+    """A cell whose kinds changed (one replicate degenerate now) is the same cell, with fewer averaged."""
+    _write(tmp_path / "b", _frame(0.1, 0.01).assign(n_replicates=3, n_optimal=3, n_degenerate=0, mixed_kinds=False,
+                                                    f_e_n=3, excluded=""))
+    _write(tmp_path / "f", _frame(0.1, 0.01).assign(n_replicates=2, n_optimal=3, n_degenerate=1, mixed_kinds=True,
+                                                    f_e_n=2, excluded="1 of 3 f ≡ 0"))
+    cmp = compare_results(tmp_path / "b", tmp_path / "f", ["s"])
+    assert cmp.n_cells == 1 and not cmp.missing and not cmp.moves
 
 
 def test_missing_cells_and_metrics_are_regressions(tmp_path):
@@ -193,7 +219,7 @@ def test_missing_cells_and_metrics_are_regressions(tmp_path):
     cmp = compare_results(tmp_path / "b", tmp_path / "f", ["s"])
     assert cmp.regression and not cmp.moves
     assert any("x=2.0" in m for m in cmp.missing) and any("metric n_contacts missing" in m for m in cmp.missing)
-    assert any("2 of 3 replicates" in m for m in cmp.missing)  # a point failed: its cell has fewer replicates
+    assert any("2 of 3 optimal replicates" in m for m in cmp.missing)  # a point failed: its cell has fewer replicates
     with pytest.raises(UserError, match="nothing to compare"):
         compare_results(tmp_path / "b", tmp_path / "f", ["nosuch"])
 

@@ -121,6 +121,38 @@ def test_non_optimal_points_leave_the_means_and_show_in_the_cell(table07):
     assert cell_text(agg.loc[("method 3, j = 2", "V: n_r = 1")], "f_e") == "— (1 of 1 error)"
 
 
+def test_replicates_that_differ_in_kind_are_counted_not_averaged(table07):
+    m1, m3 = "method 1", "method 3, j = 2"
+    tidy = _tidy([(m1, "C: n_c = 0.01", "optimal", 0.215, 0.06),   # Table VIII m1 C: one regular replicate,
+                  (m1, "C: n_c = 0.01", "optimal", 1.0, 1.0),      # two with every force zero
+                  (m1, "C: n_c = 0.01", "optimal", 1.0, 1.0),
+                  (m1, "no error", "optimal", 0.1, 0.0), (m1, "no error", "optimal", 0.3, 0.0),
+                  (m1, "no error", "optimal", 1.0, 1.0),           # one degenerate of three
+                  (m3, "N: stress noise", "optimal", 0.2, 0.03), (m3, "N: stress noise", "optimal", 0.4, 0.03),
+                  (m3, "N: stress noise", "numerical_error", 0.9, 0.03),
+                  (m3, "no error", "optimal", 1.0, 1.0), (m3, "no error", "optimal", 1.0, 1.0)])
+    tidy["degenerate"] = False
+    tidy.loc[1, "degenerate"] = True  # the solver's flag caught one; the zeroed fraction says the others
+    tidy.loc[tidy["zeroed_fraction"] == 1.0, "theta_e_deg"] = np.nan  # f = 0 has no direction
+    tidy.loc[7, "theta_e_deg"] = np.nan
+    agg = aggregate_frame(tidy, table07).set_index(["method", "error"])
+    c = agg.loc[(m1, "C: n_c = 0.01")]
+    assert (c["n_points"], c["n_optimal"], c["n_degenerate"], c["n_replicates"]) == (3, 3, 2, 1)
+    assert c["f_e_mean"] == pytest.approx(0.215) and c["f_e_n"] == 1 and np.isnan(c["f_e_sd"])
+    assert c["theta_e_deg_n"] == 1 and c["mixed_kinds"] and c["degenerate_fraction"] == pytest.approx(2 / 3)
+    assert cell_text(c, "f_e", 100.0) == "21.5 (2 of 3 f ≡ 0 excluded)"
+    d = agg.loc[(m1, "no error")]
+    assert d["n_replicates"] == d["f_e_n"] == 2 and d["n_degenerate"] == 1 and d["f_e_mean"] == pytest.approx(0.2)
+    n = agg.loc[(m3, "N: stress noise")]  # one not optimal; theta_e on one of the two averaged
+    assert (n["n_not_optimal"], n["n_replicates"], n["f_e_n"], n["theta_e_deg_n"]) == (1, 2, 2, 1)
+    assert n["mixed_kinds"] and n["not_optimal_fraction"] == pytest.approx(1 / 3)
+    assert cell_text(n, "theta_e_deg") == "2 (n = 1) (1 of 3 numerical_error excluded)"
+    z = agg.loc[(m3, "no error")]  # every point degenerate: one kind, f = 0 is the answer
+    assert z["n_replicates"] == z["n_degenerate"] == 2 and not z["mixed_kinds"] and z["f_e_mean"] == 1.0
+    assert z["theta_e_deg_n"] == 0 and cell_text(z, "f_e", 100.0) == "100 (f ≡ 0)"
+    assert d["excluded"] == "1 of 3 f ≡ 0" and d["mixed_kinds"]
+
+
 def test_paper_layout_puts_the_published_value_beside_ours(table07):
     tidy = _tidy([("method 3, j = 2", "N: stress noise", "optimal", 0.25, 0.04),
                   ("method 3, j = 2", "N: stress noise", "optimal", 0.27, 0.04),

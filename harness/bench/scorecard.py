@@ -18,14 +18,12 @@ import numpy as np
 import pandas as pd
 
 from ..errors import UserError
-from ..inference.metrics import metric_info
+from ..inference.metrics import metric_facts
 
 #: what a scorecard reports per cell (means over the optimal points of the cell)
 SCORE_METRICS = ("f_e", "theta_e_deg", "zeroed_fraction", "f_e_strong2", "sigma_e_33")
-#: the smallest change that counts as a move, per unit: the solver-invariance tolerances
-#: (a solver or formulation change alone moves a metric by less; method.md section 7)
-FLOORS = {"1": 1e-4, "deg": 0.05}
-#: a cell moves when |change| > max(SPREADS x standard error of the change, floor)
+#: a cell moves when |change| > max(SPREADS x standard error of the change, the metric's
+#: registered floor), or when it leaves the metric's exact level (MetricFacts.leaves_exact)
 SPREADS = 3.0
 #: a method's speed regresses when its time ratio to the reference grows by this factor
 TIME_TOLERANCE = 1.5
@@ -101,12 +99,16 @@ class Move:
     baseline: float
     current: float
     threshold: float
-    worse: bool
+    verdict: str  # "worse", "better" or "changed" (a metric without a direction, MetricFacts.verdict)
+
+    @property
+    def worse(self) -> bool:
+        return self.verdict == "worse"
 
     def line(self) -> str:
         d = self.current - self.baseline
         rel = f", {d / self.baseline:+.0%}" if self.baseline else ""
-        return (f"{'WORSE ' if self.worse else 'better'} {self.method} / {self.error} / {self.metric}: "
+        return (f"{self.verdict.upper() if self.worse else self.verdict:<6} {self.method} / {self.error} / {self.metric}: "
                 f"{self.baseline:.4g} -> {self.current:.4g} ({d:+.3g}{rel}; threshold {self.threshold:.2g})")
 
 
@@ -134,27 +136,25 @@ def compare(current: dict[str, Any], baseline: dict[str, Any], check_time: bool 
                 notes.append(f"{cur_m} / {error}: in the baseline, not in this run")
                 continue
             if cur["failed"] > base["failed"]:
-                moves.append(Move(cur_m, error, "failed", base["failed"], cur["failed"], 0, True))
+                moves.append(Move(cur_m, error, "failed", base["failed"], cur["failed"], 0, "worse"))
             for m in baseline.get("metrics", SCORE_METRICS):
                 if m not in base or m not in cur:
                     continue
                 b, c = base[m], cur[m]
                 if not (math.isfinite(b) and math.isfinite(c)):
                     continue
-                info = metric_info(m)
-                floor = FLOORS.get(info["unit"], 0.0)
+                facts = metric_facts(m)
                 se = math.hypot(base.get(f"{m}_se", 0.0) or 0.0, cur.get(f"{m}_se", 0.0) or 0.0)
-                threshold = max(SPREADS * se, floor)
-                if abs(c - b) > threshold:
-                    worse = (c > b) if info["lower_is_better"] else abs(c) > abs(b)
-                    moves.append(Move(cur_m, error, m, b, c, threshold, worse))
+                threshold = max(SPREADS * se, facts.floor)
+                if abs(c - b) > threshold or facts.leaves_exact(b, c):
+                    moves.append(Move(cur_m, error, m, b, c, threshold, facts.verdict(b, c)))
         if not check_time:
             continue
         rb = baseline["totals"][base_m].get("time_ratio_to_reference", math.nan)
         rc = current["totals"][cur_m].get("time_ratio_to_reference", math.nan)
         if math.isfinite(rb) and math.isfinite(rc) and rb > 0 and rc / rb > TIME_TOLERANCE:
-            moves.append(Move(cur_m, "(all)", "time ratio to reference", rb, rc, TIME_TOLERANCE * rb, True))
-    moves.sort(key=lambda mv: (not mv.worse, -abs(mv.current - mv.baseline) / (mv.threshold or 1)))
+            moves.append(Move(cur_m, "(all)", "time ratio to reference", rb, rc, TIME_TOLERANCE * rb, "worse"))
+    moves.sort(key=lambda mv: (("worse", "better", "changed").index(mv.verdict), -abs(mv.current - mv.baseline) / (mv.threshold or 1)))
     return moves, notes
 
 
@@ -209,7 +209,7 @@ def figures(card: dict[str, Any], out_dir: Path) -> list[str]:
         ax.set_yticks(range(len(methods)), methods, fontsize=8)
         for (i, j), v in np.ndenumerate(data):
             ax.text(j, i, "—" if np.isnan(v) else f"{v:.3g}", ha="center", va="center", fontsize=7, color="w")
-        ax.set_title(metric_info(metric)["label"], fontsize=9)
+        ax.set_title(metric_facts(metric).label, fontsize=9)
         fig.colorbar(im, ax=ax, shrink=0.8)
     fig.savefig(out_dir / "heatmap.png", dpi=130)
     plt.close(fig)

@@ -136,8 +136,9 @@ def _bench(args) -> int:
         worse = [m for m in moves if m.worse]
         for m in moves:
             print(m.line(), file=sys.stderr)
-        print(f"bench vs {args.baseline}: {len(worse)} worse, {len(moves) - len(worse)} better cell(s)",
-              file=sys.stderr)
+        better = sum(m.verdict == "better" for m in moves)
+        print(f"bench vs {args.baseline}: {len(worse)} worse, {better} better, "
+              f"{len(moves) - len(worse) - better} changed (no direction) cell(s)", file=sys.stderr)
         code = 1 if worse else 0
     if args.json:
         print(json.dumps(card, indent=2, default=_json))

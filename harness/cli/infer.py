@@ -112,7 +112,7 @@ def run(args: argparse.Namespace) -> int:
         json.dump(jsonable(summary), sys.stdout, indent=2)
         print()
     else:
-        keys = ("status", "f_e", "theta_e", "solve_seconds", "n_equations", "n_unknowns")
+        keys = ("status", "f_e", "theta_e_deg", "zeroed_fraction", "solve_seconds", "n_equations", "n_unknowns")
         for k in keys:
             if k in summary:
                 print(f"{k}: {summary[k]}")

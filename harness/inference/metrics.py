@@ -278,21 +278,86 @@ def metric_names() -> list[str]:
     return out
 
 
-def metric_info(name: str) -> dict[str, Any]:
-    """unit, label, description and direction of a metric name (class variants included)."""
+#: two values this many times apart, one at a metric's exact level and one above it, are a
+#: move whatever the floor: an exact-stress cell whose f_e went 6.7e-12 -> 2.1e-7 stays under
+#: a floor of 1e-4 but is no longer an exact answer
+EXACT_JUMP = 100.0
+#: a point whose zeroed fraction reaches this has every inferred force at zero: a degenerate
+#: optimum (method 1 with deleted contacts: only f = 0 satisfies K_eq f = 0), a result, not a
+#: failure; the solver's own ``degenerate`` flag (attempts.py) tests the scaled unknowns
+#: against an absolute threshold and misses some of these (Table VIII, method 1 in um)
+DEGENERATE_ZEROED = 0.999
+
+
+@dataclass(frozen=True)
+class MetricFacts:
+    """What every report and regression check knows about one metric name (class variants
+    included), read from its registration (harness.registry._metric_contract).
+
+    ``direction``: "lower", "higher", "zero" (closer to zero is better) or "none";
+    ``percent``: shown in percent in the paper-style tables; ``floor``: the smallest change
+    that counts as a move (metric unit); ``exact``: |value| at or below it is an exact answer
+    (None: the metric has no such level)."""
+
+    name: str
+    base: str
+    cls: str
+    unit: str
+    label: str
+    description: str
+    origin: str
+    direction: str
+    percent: bool
+    floor: float
+    exact: float | None
+
+    @property
+    def scale(self) -> float:
+        """Factor of the paper-style tables: 100 for a metric shown in percent, else 1."""
+        return 100.0 if self.percent else 1.0
+
+    def at_exact(self, value: float) -> bool:
+        """|value| is at the exact level (False for NaN or a metric without one)."""
+        return self.exact is not None and bool(abs(value) <= self.exact)
+
+    def leaves_exact(self, base: float, fresh: float) -> bool:
+        """One value at the exact level and the other above it by EXACT_JUMP or more: a move
+        whatever the floor."""
+        if self.exact is None or not (np.isfinite(base) and np.isfinite(fresh)):
+            return False
+        lo, hi = sorted((abs(base), abs(fresh)))
+        return self.at_exact(lo) and not self.at_exact(hi) and hi >= EXACT_JUMP * lo
+
+    def verdict(self, base: float, fresh: float) -> str:
+        """"worse", "better" or "changed" (no direction, or no baseline value) for a move
+        from ``base`` to ``fresh``; a value that became NaN is worse."""
+        if np.isnan(fresh):
+            return "worse"
+        if np.isnan(base) or self.direction == "none":
+            return "changed"
+        worse = {"lower": fresh > base, "higher": fresh < base, "zero": abs(fresh) > abs(base)}[self.direction]
+        return "worse" if worse else "better"
+
+
+_WHERE = {"all": "", "above_mean": " (contacts with |f_GT| > <|f_GT|>)",
+          "above_2mean": " (strong network, |f_GT| > 2 <|f_GT|>)"}
+_WHERE_LABEL = {"all": "", "above_mean": r" ($|f_{GT}| > \langle|f_{GT}|\rangle$)",
+                "above_2mean": r" ($|f_{GT}| > 2\langle|f_{GT}|\rangle$)"}
+
+
+def metric_facts(name: str) -> MetricFacts:
+    """The facts of a metric name (class variants included); KeyError for an unknown name."""
     from ..registry import METRICS
 
     for e in METRICS.entries():
         tmpl = e.capabilities.get("by_class")
         for cls, tag in (CLASS_TAGS.items() if tmpl else [("all", "")]):
             if (tmpl.format(cls=tag) if tmpl else e.name) == name:
-                where = {"all": "", "above_mean": " (contacts with |f_GT| > <|f_GT|>)",
-                         "above_2mean": " (strong network, |f_GT| > 2 <|f_GT|>)"}[cls]
-                label = e.capabilities["label"] + {"all": "", "above_mean": r" ($|f_{GT}| > \langle|f_{GT}|\rangle$)",
-                                                   "above_2mean": r" ($|f_{GT}| > 2\langle|f_{GT}|\rangle$)"}[cls]
-                return {"name": name, "base": e.name, "unit": e.capabilities["unit"], "label": label,
-                        "description": e.description + where, "class": cls,
-                        "lower_is_better": e.capabilities["lower_is_better"], "origin": e.origin}
+                c = e.capabilities
+                return MetricFacts(name=name, base=e.name, cls=cls, unit=c["unit"], label=c["label"] + _WHERE_LABEL[cls],
+                                   description=e.description + _WHERE[cls], origin=e.origin,
+                                   direction=c["direction"], percent=c["percent"], floor=float(c["floor"]),
+                                   exact=None if c["exact"] is None else float(c["exact"]))
     raise KeyError(name)
 
 
@@ -322,49 +387,55 @@ def _register_builtin_metrics() -> None:
     from ..registry import METRICS
 
     reg = METRICS.register
+    #: error fractions of an exact solve sit at ~1e-11 (rounding); angles at ~2e-7 deg (the
+    #: rounding of arccos near 1 is ~1e-6 deg per contact)
+    exact_fraction, exact_deg = 1e-8, 1e-5
     reg("f_e", lambda ev, select="all": ev.force_errors[select].f_e, unit="1", label=r"$f_e$", by_class="f_e{cls}",
+        percent=True, exact=exact_fraction,
         description="mean over contacts of | |f_a| - |f_GT,a| |, divided by <|f_GT|> (difference of magnitudes)")
     reg("theta_e_deg", lambda ev, select="all": ev.force_errors[select].theta_e, unit="deg",
-        label=r"$\theta_e$", by_class="theta_e{cls}_deg",
+        label=r"$\theta_e$", by_class="theta_e{cls}_deg", exact=exact_deg,
         description="mean angle between f_a and f_GT,a over the contacts where both have a direction "
                     "(|f_GT| > 1e-6 <|f_GT|>, |f| > 1e-4 <|f_GT|>)")
+    # no direction: a loose solve that stops short of the cone apex lowers it without being better
     reg("zeroed_fraction", lambda ev, select="all": ev.force_errors[select].zeroed_fraction, unit="1",
-        label="zeroed fraction", by_class="zeroed_fraction{cls}",
+        label="zeroed fraction", by_class="zeroed_fraction{cls}", direction="none", percent=True,
         description="fraction of contacts with a true force whose inferred force is below 1e-4 <|f_GT|> "
                     "(at the cone apex: left out of theta_e, kept in f_e)")
-    reg("f_n_e", lambda ev: ev.force_errors["all"].f_n_e, unit="1", label=r"$f_{n,e}$",
-        description="mean over contacts of |f_n,a - f_n,GT,a|, divided by <|f_GT|>")
+    reg("f_n_e", lambda ev: ev.force_errors["all"].f_n_e, unit="1", label=r"$f_{n,e}$", percent=True,
+        exact=exact_fraction, description="mean over contacts of |f_n,a - f_n,GT,a|, divided by <|f_GT|>")
     reg("f_se", lambda ev: ev.force_errors["all"].f_se, unit="1", label=r"$f_{se} / \langle|f_{GT}|\rangle$ (signed)",
-        lower_is_better=None,
+        direction="zero", exact=exact_fraction,
         description="signed mean of |f_a| - |f_GT,a|, divided by <|f_GT|>")
     reg("f_n_se", lambda ev: ev.force_errors["all"].f_n_se, unit="1",
-        label=r"$f_{n,se} / \langle|f_{GT}|\rangle$ (signed)", lower_is_better=None,
+        label=r"$f_{n,se} / \langle|f_{GT}|\rangle$ (signed)", direction="zero", exact=exact_fraction,
         description="signed mean of f_n,a - f_n,GT,a, divided by <|f_GT|>")
     reg("n_contacts", lambda ev: ev.force_errors["all"].n_contacts, unit="count", label="contacts",
-        lower_is_better=None, description="true contacts that took part in the inference")
+        direction="none", description="true contacts that took part in the inference")
     reg("n_virtual", lambda ev: ev.spurious["n_virtual"], unit="count", label="virtual contacts",
-        lower_is_better=None, description="number of virtual (over-detected) contacts added")
+        direction="none", description="number of virtual (over-detected) contacts added")
     reg("virtual_force", lambda ev: ev.spurious["mean_norm"], unit="1",
-        label=r"mean $|f|$ on virtual contacts $/ \langle|f_{GT}|\rangle$",
+        label=r"mean $|f|$ on virtual contacts $/ \langle|f_{GT}|\rangle$", percent=True, exact=exact_fraction,
         description="mean |f| inferred on the virtual contacts, divided by <|f_GT|> (true value 0)")
     reg("virtual_force_max", lambda ev: ev.spurious["max_norm"], unit="1",
-        label=r"max $|f|$ on virtual contacts $/ \langle|f_{GT}|\rangle$",
+        label=r"max $|f|$ on virtual contacts $/ \langle|f_{GT}|\rangle$", percent=True, exact=exact_fraction,
         description="largest |f| inferred on a virtual contact, divided by <|f_GT|>")
     for c in VOIGT:
         reg(f"sigma_e_{c}", lambda ev, c=c: ev.stress_errors[c], unit="1", label=rf"$\sigma^e_{{{c}}}$",
+            percent=True, exact=exact_fraction,
             description=f"stress error of component {c}: sum_p |sigma_GT - sigma| / sum_p |sigma_GT| over all "
                         "particles, inferred stress K_st f / V")
         reg(f"sigma_e_w_{c}", lambda ev, c=c: ev.withheld_stress_errors[c], unit="1",
-            label=rf"$\sigma^e_{{{c}}}$ (withheld particles)",
+            label=rf"$\sigma^e_{{{c}}}$ (withheld particles)", percent=True, exact=exact_fraction,
             description=f"stress error of component {c} over the particles whose stresses were withheld")
     reg("n_withheld", lambda ev: ev.withheld.sum(), unit="count", label="particles without a stress",
-        lower_is_better=None,
-        description="particles whose stress was withheld")
+        direction="none", description="particles whose stress was withheld")
+    # the noise amplitude describes the input: any change means the dataset or the noise changed
     reg("A", _noise_amplitude_measured, unit="1", label=r"$A = E\,10^{-4} / |\langle \mathrm{tr}\,\sigma \rangle|$",
-        lower_is_better=None,
+        direction="none", floor=1e-9,
         description="E x 1e-4 / |<tr sigma_p>| over the particles with a (perturbed, i.e. measured) stress")
     reg("A_true", _noise_amplitude_true, unit="1",
-        label=r"$A = E\,10^{-4} / |\langle \mathrm{tr}\,\sigma_{GT} \rangle|$", lower_is_better=None,
+        label=r"$A = E\,10^{-4} / |\langle \mathrm{tr}\,\sigma_{GT} \rangle|$", direction="none", floor=1e-9,
         description="E x 1e-4 / |<tr sigma_p>| from the exact ground-truth stresses (Fig. 17 is fitted on it)")
 
 

@@ -5,16 +5,17 @@ and sd over replicates); a *cell-metric* is one metric of one cell. It **moved**
 
     |mean_fresh - mean_base| > k * max(sd_base, sd_fresh) + rtol * max(|mean_base|, |mean_fresh|) + floor
 
-``floor`` is an absolute floor per metric, so a spread-free cell (one replicate, or a
-deterministic chain) is judged against it instead of an sd of zero: 1e-6 for the error
-fractions (f_e, f_n_e, f_se, sigma_e, virtual_force: fractions of <|f_GT|> or of the stress
-scale; an exact solve at the default tolerance is at ~1e-10), 1e-4 deg for the angles
-theta_e, 0.5 for counts (n_*) and 1e-9 otherwise.
+``floor`` is the metric's registered absolute floor (``MetricFacts.floor``, the
+solver-invariance tolerance: 1e-4 for fractions, 0.05 deg, 0.5 for counts), so a spread-free
+cell (one replicate, or a deterministic chain) is judged against it instead of an sd of
+zero; a column no metric registers (a custom evaluator's) has the floor UNREGISTERED_FLOOR.
+A cell-metric whose baseline or fresh value is at the metric's exact level and the other
+EXACT_JUMP times above it also moved, whatever the floor (``MetricFacts.leaves_exact``).
 
-Direction: the errors (f_e*, f_n_e, theta_e*, sigma_e*, virtual_force*) are better when
-lower; the signed errors f_se and f_n_se are better when closer to zero; every other
-metric (n_contacts, n_virtual, n_withheld, A, A_true) describes the input and a move is
-reported as ``changed``, neither worse nor better. A metric that became NaN is worse.
+Direction: the registered one (``MetricFacts.direction``, the same that ``harness bench
+--baseline`` reads): lower, higher, closer to zero (the signed errors), or none (counts, the
+noise amplitude, the zeroed fraction), reported as ``changed``, neither worse nor better. A
+metric that became NaN is worse; an unregistered column has no direction.
 Timings (``solve_time_s``, ``elapsed_s``) are never compared across runs: see
 ``timing_ratios``, which compares two result folders computed in one run.
 Moves are ranked by |change| divided by the metric's typical size (the median |baseline
@@ -33,34 +34,35 @@ import numpy as np
 import pandas as pd
 
 from ..errors import UserError
+from ..inference.metrics import MetricFacts, metric_facts
+from .outputs import CELL_COLUMNS
 
 _STATS = ("_mean", "_sd")
 TIMINGS = ("solve_time_s", "elapsed_s")
-LOWER, ZERO, NONE = "lower", "zero", "none"
 #: what "better" means for each direction (for the printed legend)
-DIRECTION_TEXT = {LOWER: "lower is better", ZERO: "closer to 0 is better", NONE: "no direction"}
-_ZERO_BEST = ("f_se", "f_n_se")
-_LOWER_BEST = ("f_e", "f_n_e", "theta_e", "sigma_e_", "virtual_force")
+DIRECTION_TEXT = {"lower": "lower is better", "higher": "higher is better", "zero": "closer to 0 is better",
+                  "none": "no direction"}
+#: the absolute floor of a column no metric registers (a custom evaluator's)
+UNREGISTERED_FLOOR = 1e-9
+
+
+def _facts(metric: str) -> MetricFacts | None:
+    try:
+        return metric_facts(metric)
+    except KeyError:
+        return None
 
 
 def direction(metric: str) -> str:
-    """LOWER, ZERO or NONE (see the module docstring)."""
-    if metric in _ZERO_BEST:
-        return ZERO
-    if metric.startswith(_LOWER_BEST):
-        return LOWER
-    return NONE
+    """The registered direction of a metric ("none" for an unregistered column)."""
+    facts = _facts(metric)
+    return facts.direction if facts else "none"
 
 
 def floor(metric: str) -> float:
     """The absolute change below which a cell never counts as moved (units of the metric)."""
-    if metric.startswith("theta_e"):
-        return 1e-4
-    if metric.startswith("n_"):
-        return 0.5
-    if direction(metric) != NONE:
-        return 1e-6
-    return 1e-9
+    facts = _facts(metric)
+    return facts.floor if facts else UNREGISTERED_FLOOR
 
 
 @dataclass(frozen=True)
@@ -92,8 +94,8 @@ class Move:
 
     def describe(self) -> str:
         rel = self.relative
-        if not np.isfinite(rel) or abs(self.base_mean) < floor(self.metric):
-            rel = ""  # a baseline at the noise level of an exact solve: no meaningful ratio
+        if not np.isfinite(rel):
+            rel = ""
         elif abs(rel) > 10:
             rel = f", x{self.fresh_mean / self.base_mean:.3g}"
         else:
@@ -132,7 +134,9 @@ class Comparison:
 
 
 def _keys(frame: pd.DataFrame) -> list[str]:
-    return [c for c in frame.columns if not c.endswith(_STATS) and c != "n_replicates"]
+    """The columns that name a cell: not a statistic, not a count of its points by kind."""
+    counts = set(CELL_COLUMNS) | {f"{c[:-5]}_n" for c in frame.columns if c.endswith("_mean")}
+    return [c for c in frame.columns if not c.endswith(_STATS) and c not in counts]
 
 
 def metrics_of(frame: pd.DataFrame) -> list[str]:
@@ -155,15 +159,10 @@ def select_metrics(available: list[str], patterns: list[str] | None) -> list[str
 
 
 def _verdict(metric: str, base: float, fresh: float) -> str:
-    if np.isnan(fresh):
-        return "worse"
-    if np.isnan(base):
-        return "changed"
-    d = direction(metric)
-    if d == NONE:
-        return "changed"
-    worse = fresh > base if d == LOWER else abs(fresh) > abs(base)
-    return "worse" if worse else "better"
+    facts = _facts(metric)
+    if facts:
+        return facts.verdict(base, fresh)
+    return "worse" if np.isnan(fresh) else "changed"
 
 
 def _cells(name: str, base: pd.DataFrame, fresh: pd.DataFrame, metrics: list[str], missing: list[str],
@@ -184,9 +183,10 @@ def _cells(name: str, base: pd.DataFrame, fresh: pd.DataFrame, metrics: list[str
         frow = f.loc[cell]
         if isinstance(frow, pd.DataFrame):
             frow = frow.iloc[0]
-        n_base, n_fresh = (int(r.get("n_replicates", 0) or 0) for r in (row, frow))
+        # optimal points (n_replicates before aggregate.csv counted the degenerate ones apart)
+        n_base, n_fresh = (int(r.get("n_optimal", r.get("n_replicates", 0)) or 0) for r in (row, frow))
         if n_fresh < n_base:  # failed (or non-optimal) points left the fresh means
-            missing.append(f"{name}: [{label}] {n_fresh} of {n_base} replicates in the fresh results")
+            missing.append(f"{name}: [{label}] {n_fresh} of {n_base} optimal replicates in the fresh results")
         absent = [m for m in metrics if f"{m}_mean" in row.index and f"{m}_mean" not in frow.index]
         missing += [f"{name}: [{label}] metric {m} missing from the fresh results" for m in absent]
         yield label, row, frow
@@ -235,7 +235,9 @@ def compare_results(baseline: Path, fresh: Path, names: list[str], *, metrics: l
     moves = []
     for name, label, m, bm, bs, fm, fs in rows:
         tol = k * max(bs, fs) + rtol * np.nanmax([abs(bm), abs(fm)]) + floor(m)
-        if np.abs(fm - bm) <= tol:  # False when exactly one is NaN: that is a move
+        facts = _facts(m)
+        # False when exactly one is NaN: that is a move
+        if np.abs(fm - bm) <= tol and not (facts and facts.leaves_exact(bm, fm)):
             continue
         verdict = _verdict(m, bm, fm)
         setattr(tally[m], verdict, getattr(tally[m], verdict) + 1)

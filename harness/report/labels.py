@@ -1,7 +1,7 @@
 """Axis labels and legend values of the figures: one table of (label, unit) per column name.
 
 A registered metric takes its label and unit from the metrics registry (harness.inference.metrics,
-``metric_info``): one name, one label everywhere. This table names the other columns (per-contact
+``metric_facts``): one name, one label everywhere. This table names the other columns (per-contact
 arrays, dataset parameters) and keeps a few figure-specific texts. ``label(name)`` is the axis text, with the unit in
 parentheses; ``value_text(column, value)`` is a legend entry in the unit a reader expects
 (pressures in MPa, moduli in GPa). A name missing from the table raises KeyError in
@@ -36,10 +36,10 @@ def require_label(name: str) -> str:
     if name in LABELS:
         text, unit = LABELS[name]
     else:
-        from ..inference.metrics import metric_info
+        from ..inference.metrics import metric_facts
 
-        info = metric_info(name)  # KeyError for an unknown name
-        text, unit = info["label"], info["unit"] if info["unit"] not in ("1", "count") else ""
+        facts = metric_facts(name)  # KeyError for an unknown name
+        text, unit = facts.label, facts.unit if facts.unit not in ("1", "count") else ""
     return f"{text} ({unit})" if unit else text
 
 

@@ -2,7 +2,8 @@
 
 results/<scenario>/
   tidy.csv          one row per point and replicate: every parameter, every metric
-  aggregate.csv     mean, sd (ddof=1) and count over replicates for each sweep cell
+  aggregate.csv     per sweep cell: its points counted by kind (CELL_COLUMNS), and the mean, sd
+                    (ddof=1) and count of each metric over the points of one kind
   aggregate.md      the same as a Markdown table (mean ± sd)
   table.md          the paper-style pivot, when the scenario asks for one
   figure.png/.pdf   the scenario's plot, when it asks for one
@@ -23,6 +24,7 @@ import numpy as np
 import pandas as pd
 from scipy import stats
 
+from ..inference.metrics import DEGENERATE_ZEROED, metric_facts
 from ..provenance import provenance
 from ..sweep.runner import PointRecord, RunSummary
 from ..sweep.spec import Scenario
@@ -33,11 +35,12 @@ DATASET_COLUMNS = ("dataset", "geometry", "pressure_pa", "youngs_modulus_pa", "n
 NON_METRICS = {"replicate", "seed", "elapsed_s", "cached", "ok", "in_means"}
 #: solver statuses whose point enters means and fits ("ok": an evaluator without a solver)
 OPTIMAL = ("optimal", "ok")
-#: a cell whose mean zeroed fraction reaches this has every inferred force at zero: a degenerate
-#: optimum (method 1 with deleted contacts: only f = 0 satisfies K_eq f = 0), a result, not a failure
-DEGENERATE_ZEROED = 0.999
-#: metrics shown in percent in the paper-style tables (fractions of <|f_GT|>, of contacts, of stress)
-PERCENT_PREFIXES = ("f_e", "f_n_e", "zeroed_fraction", "virtual_force", "sigma_e")
+#: the columns of aggregate.csv that count a cell's points by kind (a point is not optimal,
+#: degenerate: optimal with every inferred force zero, or regular); see aggregate_frame
+CELL_COLUMNS = ("n_replicates", "n_points", "n_optimal", "n_not_optimal", "n_degenerate", "degenerate_fraction",
+                "not_optimal_fraction", "mixed_kinds", "excluded")
+#: the per-metric columns of aggregate.csv: {metric}_mean, {metric}_sd (ddof=1), {metric}_n
+_STAT_SUFFIX = {"mean": "mean", "std": "sd", "count": "n"}
 
 
 @lru_cache(maxsize=256)
@@ -72,7 +75,20 @@ def tidy_frame(scenario: Scenario, records: list[PointRecord]) -> pd.DataFrame:
                     "degenerate": bool(out.get("info", {}).get("degenerate", False))})
         row.update(out.get("metrics", {}))
         rows.append(row)
-    return pd.DataFrame(rows)
+    frame = pd.DataFrame(rows)
+    if not frame.empty:
+        frame["degenerate"] = degenerate(frame)
+    return frame
+
+
+def degenerate(tidy: pd.DataFrame) -> pd.Series:
+    """Rows whose inferred forces are all zero: the solver's ``degenerate`` flag, or a zeroed
+    fraction of at least DEGENERATE_ZEROED (the flag misses some, e.g. method 1 in um units)."""
+    flag = tidy["degenerate"].fillna(False).astype(bool) if "degenerate" in tidy.columns \
+        else pd.Series(False, index=tidy.index)
+    if "zeroed_fraction" in tidy.columns:
+        flag |= pd.to_numeric(tidy["zeroed_fraction"], errors="coerce").fillna(0.0) >= DEGENERATE_ZEROED
+    return flag
 
 
 def metric_columns(tidy: pd.DataFrame, scenario: Scenario) -> list[str]:
@@ -103,32 +119,53 @@ def excluded_text(statuses: pd.Series) -> str:
 
 
 def aggregate_frame(tidy: pd.DataFrame, scenario: Scenario) -> pd.DataFrame:
-    """Mean, sd and count of every metric over replicates, per sweep cell.
+    """Per sweep cell: its points counted by kind, and mean, sd and count of every metric over
+    the points of one kind (method.md section 7a: kinds are counted, never averaged together).
 
-    Only optimal points enter the means (``n_replicates`` counts them); ``n_points`` counts
-    the cell's points and ``excluded`` says which were left out and why (failed points have
-    status "error"). A cell with no optimal point keeps its row, with NaN means."""
+    A point is *not optimal* (failed, or its solve was not optimal), *degenerate* (optimal,
+    every inferred force zero: ``degenerate``) or *regular*. The means run over the regular
+    points, or over the degenerate ones in a cell without a regular point (f = 0 is then the
+    method's answer); ``n_replicates`` counts them and ``{metric}_n`` counts those with a
+    finite value of each metric (theta_e has none at f = 0). ``n_points``, ``n_optimal``,
+    ``n_not_optimal``, ``n_degenerate`` and the two fractions (of ``n_points``) count the
+    kinds; ``mixed_kinds``: the cell's points differ in kind, so its sd describes only the
+    averaged ones; ``excluded`` says which points were left out and why. A cell with no
+    optimal point keeps its row, with NaN means."""
     groups = group_columns(tidy, scenario)
     metrics = metric_columns(tidy, scenario)
     if tidy.empty:
         return pd.DataFrame(columns=groups)
-    keep = included(tidy)
-    g_all = tidy.groupby(groups, sort=False, dropna=False)
+    optimal = included(tidy)
+    degen = optimal & degenerate(tidy)
+    t = tidy.assign(_optimal=optimal, _degenerate=degen, _regular=optimal & ~degen)
+    g_all = t.groupby(groups, sort=False, dropna=False)
+    averaged = t["_regular"] | (t["_degenerate"] & ~g_all["_regular"].transform("any").astype(bool))
     cells = g_all.size().rename("n_points").to_frame()
-    cells["excluded"] = g_all["status"].agg(excluded_text)
-    g = tidy[keep].groupby(groups, sort=False, dropna=False)
-    if metrics and keep.any():
-        agg = g[metrics].agg(["mean", "std"])
-        agg.columns = [f"{m}_{'sd' if s == 'std' else s}" for m, s in agg.columns]
+    cells["n_optimal"] = g_all["_optimal"].sum().astype(int)
+    cells["n_not_optimal"] = cells["n_points"] - cells["n_optimal"]
+    cells["n_degenerate"] = g_all["_degenerate"].sum().astype(int)
+    cells["degenerate_fraction"] = cells["n_degenerate"] / cells["n_points"]
+    cells["not_optimal_fraction"] = cells["n_not_optimal"] / cells["n_points"]
+    n_regular = g_all["_regular"].sum()
+    cells["mixed_kinds"] = (((cells["n_degenerate"] > 0) & (n_regular > 0))
+                            | ((cells["n_not_optimal"] > 0) & (cells["n_optimal"] > 0)))
+    left_degenerate = pd.Series(np.where(n_regular > 0, cells["n_degenerate"], 0), index=cells.index)
+    cells["excluded"] = [", ".join(x for x in (text, f"{k} of {n} f ≡ 0" if k else "") if x)
+                         for text, k, n in zip(g_all["status"].agg(excluded_text), left_degenerate, cells["n_points"])]
+    g = t[averaged].groupby(groups, sort=False, dropna=False)
+    if metrics and averaged.any():
+        agg = g[metrics].agg(["mean", "std", "count"])
+        agg.columns = [f"{m}_{_STAT_SUFFIX[s]}" for m, s in agg.columns]
         agg.insert(0, "n_replicates", g.size())
         agg = cells.join(agg, how="left")
     else:  # no point to average: the cells keep their counts and reasons
         agg = cells.assign(n_replicates=0)
-    agg["n_replicates"] = agg["n_replicates"].fillna(0).astype(int)
+    counts = ["n_replicates", *(f"{m}_n" for m in metrics if f"{m}_n" in agg.columns)]
+    agg[counts] = agg[counts].fillna(0).astype(int)
     agg = agg.reset_index()
     extra = [c for c in DATASET_COLUMNS[1:] if c in tidy.columns and c not in groups]
     first = g_all[extra].first().reset_index(drop=True)
-    lead = ["n_replicates", "n_points", "excluded"]
+    lead = list(CELL_COLUMNS)
     return pd.concat([agg[groups], first, agg[lead], agg.drop(columns=groups + lead)], axis=1)
 
 
@@ -165,13 +202,17 @@ def cell_text(row: pd.Series, metric: str, factor: float = 1.0) -> str:
     """One cell: 'mean ± sd', with the points left out of it and a degenerate optimum labelled.
 
     Every point excluded: '— (2 of 2 numerical_error)'; some: 'mean ± sd (1 of 3 inaccurate
-    excluded)'; every inferred force zero: 'mean (f ≡ 0)'."""
+    excluded)', '0.215 (2 of 3 f ≡ 0 excluded)'; every inferred force zero: 'mean (f ≡ 0)';
+    a metric with a value on fewer of the averaged points than the others: 'mean (n = 1)'."""
     mean, sd = row.get(f"{metric}_mean", np.nan), row.get(f"{metric}_sd", np.nan)
     excluded = row.get("excluded", "")
     excluded = excluded if isinstance(excluded, str) else ""
     if int(row.get("n_replicates", 1)) == 0:
         return f"— ({excluded})" if excluded else "—"
     text = fmt(mean * factor, sd * factor if sd is not None else None)
+    n = row.get(f"{metric}_n")
+    if n is not None and 0 < int(n) < int(row.get("n_replicates", 1)):
+        text += f" (n = {int(n)})"
     zeroed = row.get("zeroed_fraction_mean", np.nan)
     if isinstance(zeroed, float) and zeroed >= DEGENERATE_ZEROED:
         text += " (f ≡ 0)"
@@ -189,8 +230,12 @@ def aggregate_markdown(agg: pd.DataFrame, scenario: Scenario) -> str:
 
 
 def percent(metric: str) -> bool:
-    """Whether the paper-style tables show this metric in percent (a fraction otherwise)."""
-    return metric.startswith(PERCENT_PREFIXES)
+    """Whether the paper-style tables show this metric in percent (its registered ``percent``;
+    False for a column no metric registers)."""
+    try:
+        return metric_facts(metric).percent
+    except KeyError:
+        return False
 
 
 def metric_heading(metric: str) -> str:

@@ -24,10 +24,10 @@ AVERAGING = ("Per-contact errors average over the true contacts that took part i
 
 def _meaning(metric: str) -> str:
     """What a metric measures and over what (its registered description, spec section 7)."""
-    from ..inference.metrics import metric_info
+    from ..inference.metrics import metric_facts
 
     try:
-        return metric_info(metric)["description"]
+        return metric_facts(metric).description
     except KeyError:
         return EXTRA_MEANINGS.get(metric, "")
 
@@ -95,9 +95,11 @@ def scenario_section(s: Scenario, folder: Path, comparison: pd.DataFrame | None 
     if table:
         if (s.outputs.get("table") or {}).get("layout") == "per_metric":
             out += ["f_e and the other fractions in percent, theta_e in degrees, as in the paper; a cell is "
-                    "mean ± sd over the replicates whose solve was optimal; `(k of n status excluded)` names the "
-                    "points left out, `— (...)` a cell with none left, `(f ≡ 0)` a degenerate optimum "
-                    "with every inferred force zero (a result, not a failure).", ""]
+                    "mean ± sd over the replicates whose solve was optimal and whose forces are not all zero; "
+                    "`(k of n status excluded)` names the points left out (`k of n f ≡ 0`: a degenerate "
+                    "optimum with every inferred force zero, counted, never averaged with the others), "
+                    "`— (...)` a cell with none left, `(f ≡ 0)` a cell whose every optimum is degenerate (a "
+                    "result, not a failure), `(n = k)` a metric defined on k of the averaged replicates only.", ""]
         out += [table, ""]
     out += _published_lines(s, comparison)
     shown = s.outputs.get("metrics") or ["f_e", "theta_e_deg"]
