@@ -210,7 +210,10 @@ def test_count_columns_do_not_name_the_cell(tmp_path):
     _write(tmp_path / "f", _frame(0.1, 0.01).assign(n_replicates=2, n_optimal=3, n_degenerate=1, mixed_kinds=True,
                                                     f_e_n=2, excluded="1 of 3 f ≡ 0"))
     cmp = compare_results(tmp_path / "b", tmp_path / "f", ["s"])
-    assert cmp.n_cells == 1 and not cmp.missing and not cmp.moves
+    assert cmp.n_cells == 1 and not cmp.moves and cmp.regression
+    assert cmp.missing == ["s: [x=1.0, dataset=d] 1 replicate(s) with every force zero in the fresh results, 0 in the "
+                           "baseline"]  # the averaged replicate's mean did not move: the kind did
+    assert not compare_results(tmp_path / "f", tmp_path / "b", ["s"]).regression
 
 
 def test_missing_cells_and_metrics_are_regressions(tmp_path):

@@ -187,6 +187,10 @@ def _cells(name: str, base: pd.DataFrame, fresh: pd.DataFrame, metrics: list[str
         n_base, n_fresh = (int(r.get("n_optimal", r.get("n_replicates", 0)) or 0) for r in (row, frow))
         if n_fresh < n_base:  # failed (or non-optimal) points left the fresh means
             missing.append(f"{name}: [{label}] {n_fresh} of {n_base} optimal replicates in the fresh results")
+        d_base, d_fresh = (int(r.get("n_degenerate", 0) or 0) for r in (row, frow))
+        if d_fresh > d_base:  # more optima collapsed to f = 0: they left the fresh means, which may not move
+            missing.append(f"{name}: [{label}] {d_fresh} replicate(s) with every force zero in the fresh results, "
+                           f"{d_base} in the baseline")
         absent = [m for m in metrics if f"{m}_mean" in row.index and f"{m}_mean" not in frow.index]
         missing += [f"{name}: [{label}] metric {m} missing from the fresh results" for m in absent]
         yield label, row, frow
