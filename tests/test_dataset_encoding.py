@@ -144,3 +144,27 @@ def test_lean_file_without_forces_keeps_its_stresses(tmp_path, small):
     folder = measured.save(tmp_path / "m", lean=True)
     assert "s11" in _columns(folder, "particles")
     assert bit_differences(measured, Dataset.load(folder)) == []
+
+
+def test_contact_geometry_follows_resized_particles():
+    """contact_geometry gives the dataset's own normals and points, and after a resize the
+    pair points sit in the middle of the new overlap and the wall points on the walls."""
+    from harness.data.derived_columns import contact_geometry
+    from harness.io.readers import read_dataset
+
+    ds = read_dataset("triaxial_E1GPa_P0.1MPa")
+    normal, point = contact_geometry(ds)
+    np.testing.assert_array_equal(normal, ds.contact_normal)
+    np.testing.assert_array_equal(point, ds.contact_point_m)
+    resized = ds.replace(radius_m=ds.radius_m * np.linspace(0.9, 1.1, ds.n_particles))
+    normal, point = contact_geometry(resized)
+    pair, p, q = ~ds.is_wall_contact, ds.contact_p, ds.contact_q
+    r_p, r_q = resized.radius_m[p[pair]], resized.radius_m[q[pair]]
+    gap = np.linalg.norm(ds.centre_m[p[pair]] - ds.centre_m[q[pair]], axis=1)
+    np.testing.assert_allclose(np.linalg.norm(point[pair] - ds.centre_m[p[pair]], axis=1),
+                               r_p - (r_p + r_q - gap) / 2, rtol=1e-12)
+    np.testing.assert_array_equal(normal, ds.contact_normal)  # normals depend on the centres only
+    wall = ds.is_wall_contact
+    offset = np.einsum("ij,ij->i", point[wall] - ds.wall_point_m[ds.contact_wall[wall]],
+                       ds.wall_normal[ds.contact_wall[wall]])
+    np.testing.assert_allclose(offset, 0, atol=1e-15)

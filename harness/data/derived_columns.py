@@ -127,6 +127,19 @@ def contact_stresses(centre: np.ndarray, volume: np.ndarray, p: np.ndarray, q: n
     return out / volume[:, None]
 
 
+def contact_geometry(ds) -> tuple[np.ndarray, np.ndarray]:
+    """(normals, points), each (N_c, 3), of the contacts of dataset ``ds`` by the rules above,
+    from its centres (m), radii (m) and walls: what a perturbation that moves or resizes
+    particles calls to keep its contacts consistent (``ds.replace(contact_normal=n,
+    contact_point_m=x)``)."""
+    is_wall = ds.contact_q < 0
+    w = np.where(is_wall, ds.contact_wall, 0)
+    normal = contact_normals(ds.centre_m, ds.contact_p, ds.contact_q, is_wall, w, ds.wall_normal)
+    point = contact_points(ds.centre_m, ds.radius_m, ds.contact_p, ds.contact_q, is_wall, w, normal,
+                           ds.wall_point_m, ds.wall_normal)
+    return normal, point
+
+
 def _same(a: np.ndarray, b: np.ndarray) -> bool:
     return a.dtype == b.dtype and a.shape == b.shape and a.tobytes() == b.tobytes()
 
