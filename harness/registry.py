@@ -1,5 +1,5 @@
 """One registration mechanism for everything a user adds: methods, solvers, perturbations,
-metrics and dataset readers.
+metrics, dataset readers and scenario evaluators.
 
 Each kind has a ``Registry`` with a declared contract (a signature check run when a piece
 registers, not when a point runs). Built-ins and outside code register the same way:
@@ -12,7 +12,7 @@ registers, not when a point runs). Built-ins and outside code register the same 
 
 Outside packages declare entry points in their own ``pyproject.toml`` (groups
 ``harness.methods``, ``harness.solvers``, ``harness.perturbations``, ``harness.metrics``,
-``harness.readers``); each entry point names a module (importing it registers what it
+``harness.readers``, ``harness.evaluators``); each entry point names a module (importing it registers what it
 decorates) or a callable (registered under the entry point's name). A quick experiment
 names ``"path/to/file.py:function"`` or ``"module:function"`` wherever a name is asked for.
 A plugin that fails to import is listed with its error and refused, by name, when used.
@@ -208,7 +208,7 @@ class Registry:
             path = Path(target).expanduser().resolve()
             if not path.is_file():
                 raise RegistrationError(f"{self.kind} {spec!r}: no file {path}")
-            module = _import_file(path)
+            module = import_file(path)
             origin = f"file {path}"
         else:
             try:
@@ -237,7 +237,8 @@ def _entry_points(group: str) -> list[importlib.metadata.EntryPoint]:
         return []
 
 
-def _import_file(path: Path) -> types.ModuleType:
+def import_file(path: Path) -> types.ModuleType:
+    """Import a plugin's ``.py`` file once per process (under a name derived from its path)."""
     name = "harness_plugin_" + hashlib.sha256(str(path).encode()).hexdigest()[:12]
     if name in sys.modules:
         return sys.modules[name]
@@ -516,6 +517,47 @@ def _reader_contract(name: str, obj: Any, caps: dict[str, Any]) -> dict[str, Any
     return caps
 
 
+#: the evaluator of a scenario that names none
+DEFAULT_EVALUATOR = "inference"
+#: the scenario table whose keys are a point's settings, for an evaluator that declares no other
+DEFAULT_SETTINGS_TABLE = "inference"
+_EVALUATOR_HOOKS = ("settings", "key", "measure_code", "remeasure", "metrics")
+
+
+def _evaluator_contract(name: str, obj: Any, caps: dict[str, Any]) -> dict[str, Any]:
+    """evaluate(point) -> PointResult (harness.sweep), declaring what the sweep engine asks of it:
+
+    - ``table``: the scenario table whose keys are the point's settings (default "inference");
+    - ``settings(raw) -> dict``: the settings in canonical form, defaults filled in (the
+      cache key's), raising UserError on a bad one (run on every point before any runs;
+      default: the keys as given, sorted);
+    - ``key(point, canonical) -> dict``: cache-key parts beyond the evaluator's own code
+      (e.g. versions), with under ``"code"`` the hashes of code it picks by name at run time;
+    - ``code``: the function whose code closure is the evaluator's (default: ``obj``);
+    - ``measure_code() -> str`` and ``remeasure(point, forces_n, stored_metrics) -> (metrics,
+      arrays)``: a cached point measured with other metric code is re-measured from its
+      stored forces;
+    - ``fields``: {setting: default} a ``--set`` may name (default: the scenario's own keys);
+    - ``metrics() -> names``: the metrics it reports, checked against the outputs (default:
+      any name)."""
+    sig = _params(obj, name)
+    if not sig.parameters:
+        raise RegistrationError("an evaluator takes (point: Point) and returns a PointResult")
+    caps.setdefault("table", DEFAULT_SETTINGS_TABLE)
+    if not isinstance(caps["table"], str) or not caps["table"]:
+        raise RegistrationError("table= must name the scenario table of its settings")
+    caps.setdefault("code", obj)
+    for hook in _EVALUATOR_HOOKS:
+        caps.setdefault(hook, None)
+        if caps[hook] is not None and not callable(caps[hook]):
+            raise RegistrationError(f"{hook}= must be a callable")
+    if (caps["measure_code"] is None) != (caps["remeasure"] is None):
+        raise RegistrationError("declare both measure_code= and remeasure=, or neither")
+    if caps.setdefault("fields", None) is not None and not isinstance(caps["fields"], dict):
+        raise RegistrationError("fields= must map each setting to its default")
+    return caps
+
+
 METHODS = Registry("method", "harness.methods", _method_contract, builtins=("harness.inference.methods",))
 SOLVERS = Registry("solver", "harness.solvers", _solver_contract, builtins=("harness.inference.solvers",))
 PERTURBATIONS = Registry("perturbation", "harness.perturbations", _perturbation_contract,
@@ -523,5 +565,8 @@ PERTURBATIONS = Registry("perturbation", "harness.perturbations", _perturbation_
 METRICS = Registry("metric", "harness.metrics", _metric_contract, builtins=("harness.inference.metrics",))
 READERS = Registry("reader", "harness.readers", _reader_contract,
                    builtins=("harness.io.readers", "harness.dem.stage_reader", "harness.measured.reader"))
+EVALUATORS = Registry("evaluator", "harness.evaluators", _evaluator_contract,
+                      builtins=("harness.evaluators.inference", "harness.evaluators.paper_readings"))
 
-ALL = {"method": METHODS, "solver": SOLVERS, "perturbation": PERTURBATIONS, "metric": METRICS, "reader": READERS}
+ALL = {"method": METHODS, "solver": SOLVERS, "perturbation": PERTURBATIONS, "metric": METRICS, "reader": READERS,
+       "evaluator": EVALUATORS}

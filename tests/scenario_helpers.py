@@ -21,8 +21,8 @@ def fake(point) -> PointResult:
     if log := os.environ.get("HARNESS_TEST_LOG"):
         with open(log, "a") as fh:
             fh.write(f"{point.describe()}\n")
-    time.sleep(float(point.inference.get("sleep_s", 0.0)))
-    if point.labels.get("x") == point.inference.get("fail_at"):
+    time.sleep(float(point.settings.get("sleep_s", 0.0)))
+    if point.labels.get("x") == point.settings.get("fail_at"):
         raise RuntimeError("this point fails on purpose")
     f = np.linalg.norm(ds.force_n, axis=1)
     noise = float(np.nanstd(ds.stress_pa) / max(np.nanmean(np.abs(ds.stress_pa)), 1e-30))

@@ -127,3 +127,18 @@ def test_old_module_paths_still_import_with_a_deprecation_warning(old):
         module = importlib.import_module(old)
     assert module is importlib.import_module(harness.MOVED[old])
     assert module.__spec__.name == harness.MOVED[old]
+
+
+def test_the_sweep_engine_knows_no_evaluator_by_name():
+    """The sweep runs any registered evaluator: the default one is named only in harness.registry,
+    its settings table and cache-key parts are what it declares (harness/evaluators/inference.py)."""
+    named = sorted(p.name for p in (REPO / "harness" / "sweep").glob("*.py") if "inference" in p.read_text().lower())
+    assert named == []
+
+
+def test_the_engine_finds_every_evaluator_in_the_registry():
+    from harness.registry import EVALUATORS
+
+    assert {"inference", "paper_readings"} <= set(EVALUATORS.names())
+    for entry in EVALUATORS.entries():
+        assert isinstance(entry.capabilities["table"], str) and callable(entry.capabilities["code"])

@@ -26,10 +26,10 @@ from .datafiles import small_dataset
 def shifted(point) -> PointResult:
     """A cheap evaluator: f_e = 0.1 x (1 + worsen) with a small replicate spread; sleeps sleep_s."""
     t0 = time.perf_counter()
-    time.sleep(float(point.inference["sleep_s"]))
-    x = float(point.inference["x"])
+    time.sleep(float(point.settings["sleep_s"]))
+    x = float(point.settings["x"])
     jitter = np.random.default_rng([point.seed, point.replicate, int(10 * x)]).normal(0, 1e-3)
-    fe = 0.1 * x * (1 + float(point.inference["worsen"])) + jitter
+    fe = 0.1 * x * (1 + float(point.settings["worsen"])) + jitter
     return PointResult(metrics={"f_e": fe, "theta_e_deg": 100 * fe, "n_contacts": 42.0,
                                 "solve_time_s": time.perf_counter() - t0})
 
@@ -155,7 +155,7 @@ def test_overrides_reach_every_point_and_case():
     s = load_scenario(Path(__file__).resolve().parents[1] / "scenarios" / "fig05.toml")
     changed = apply_overrides(s, [parse_assignment("inference.tol=1e-4"), parse_assignment("sweep.P=[0.1]"),
                                   parse_assignment("replicates=2")])
-    assert changed.inference["tol"] == 1e-4 and changed.sweep["P"] == [0.1] and changed.replicates == 2
+    assert changed.settings["tol"] == 1e-4 and changed.sweep["P"] == [0.1] and changed.replicates == 2
     assert changed.raw["inference"]["tol"] == 1e-4  # the provenance records the override
     assert parse_assignment("inference.solver=osqp") == ("inference.solver", "osqp")
     with pytest.raises(UserError, match="expected KEY=VALUE"):

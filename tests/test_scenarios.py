@@ -99,7 +99,7 @@ def test_expansion_crosses_sweep_cases_and_replicates(tmp_path, small_dir):
     assert p.chain == (("stress_noise", {"scale": 0.5}),)  # typed substitution
     assert Path(p.dataset) == small_dir / "small"  # text templating
     m3 = [q for q in points if q.labels["method"] == "m3" and q.labels["x"] == 1.0]
-    assert m3[0].chain == (("missing_stresses", {"n_p": 1.0}),) and m3[0].inference == {"method": 3}
+    assert m3[0].chain == (("missing_stresses", {"n_p": 1.0}),) and m3[0].settings == {"method": 3}
 
 
 @pytest.mark.parametrize("body, message", [
@@ -120,7 +120,7 @@ def test_malformed_scenarios_are_named(tmp_path, body, message):
 def test_shipped_scenario_files_parse():
     for path in sorted((REPO / "scenarios").glob("*.toml")):
         s = load_scenario(path)
-        if s.kind == "inference":
+        if s.kind == "sweep":
             assert expand(s, resolve=lambda name: name), path
 
 
@@ -129,7 +129,7 @@ def test_shipped_scenario_files_parse():
 def _key(path: Path) -> str:
     s = load_scenario(path)
     p = expand(s)[2]  # second sweep value, replicate 0
-    return point_key(key_material(p, dict(sorted(p.inference.items()))))
+    return point_key(key_material(p, dict(sorted(p.settings.items()))))
 
 
 def test_cache_key_tracks_every_dependency_and_nothing_else(tmp_path, small_dir, monkeypatch):
@@ -153,8 +153,7 @@ def test_cache_key_tracks_every_dependency_and_nothing_else(tmp_path, small_dir,
     meta["materials"]["youngs_modulus_pa"] = 2e9
     (other / "dataset.json").write_text(json.dumps(meta))
     assert _key(write_scenario(tmp_path, "basic", text.replace(str(small_dir / "small"), str(other)))) != k0
-    # the solver version and the harness source
-    monkeypatch.setattr(cache_mod, "solver_version", lambda name: "9.9")
+    # the settings and the evaluator's code
     s = load_scenario(base)
     p = expand(s)[1]
     assert point_key(key_material(p, {"solver": "clarabel"})) != point_key(
@@ -168,7 +167,7 @@ def test_deterministic_chain_ignores_seed_and_replicate(tmp_path, small_dir):
                                                           'step = "stiffness_factor"\nu_f = "$x"')
     s = load_scenario(write_scenario(tmp_path, "det", text))
     points = expand(s)
-    keys = {point_key(key_material(p, p.inference)) for p in points if p.labels["x"] == 1.0}
+    keys = {point_key(key_material(p, p.settings)) for p in points if p.labels["x"] == 1.0}
     assert len(keys) == 1  # both replicates share one entry
 
 
@@ -370,10 +369,10 @@ def test_an_evaluator_that_infers_has_its_back_end_and_problem_code_in_the_key()
     s = load_scenario(Path(__file__).parents[1] / "scenarios" / "study_table09_readings.toml")
     p = expand(s, resolve=lambda name: name)[0]
     assert p.evaluator == "harness.evaluators.paper_readings:evaluate_reading"
-    code = code_material(p, dict(sorted(p.inference.items())))
-    assert code["solver"] == SOLVERS.get(p.inference.get("solver", "auto")).code_hash
-    clarabel = dict(p.inference, solver="clarabel")
-    other = code_material(dataclasses.replace(p, inference=clarabel), clarabel)
+    code = code_material(p, dict(sorted(p.settings.items())))
+    assert code["solver"] == SOLVERS.get(p.settings.get("solver", "auto")).code_hash
+    clarabel = dict(p.settings, solver="clarabel")
+    other = code_material(dataclasses.replace(p, settings=clarabel), clarabel)
     assert other["solver"] != code["solver"]
     sources = "".join(_closure_sources(evaluate_reading))
     assert "def build_problem(" in sources and "def infer(" in sources

@@ -46,8 +46,8 @@ def test_method_tables_have_the_papers_rows_and_columns(name, table):
     assert [n for n, _ in by_key[("m1_origin", "none")].chain] == ["origin_shift"]
     assert by_key[("m3_j1", "C")].chain == (("missing_contacts", {"n_c": 0.01}),)
     assert by_key[("m3_j1", "S")].chain == (("missing_stresses", {"n_p": 0.5}),)
-    assert by_key[("m3_j1", "N")].inference["norm"] == 1 and by_key[("m3_j2", "N")].inference["norm"] == 2
-    assert by_key[("m2_l0p1_unit", "C")].inference == {"method": 2, "lam": 0.1}
+    assert by_key[("m3_j1", "N")].settings["norm"] == 1 and by_key[("m3_j2", "N")].settings["norm"] == 2
+    assert by_key[("m2_l0p1_unit", "C")].settings == {"method": 2, "lam": 0.1}
     # every row of the same column sees the same random draws (the error is step 0 everywhere)
     assert by_key[("m1_unit", "N")].chain[0] == by_key[("m3_j2", "N")].chain[0]
 
@@ -67,7 +67,7 @@ def test_mixed_tables_have_noise_in_every_column(name, table, n_p, tag):
         assert steps["missing_stresses"]["n_p"] == (n_p if tag in parts else 0.0)
         assert steps["missing_contacts"]["n_c"] == (0.01 if "C" in parts else 0.0)
         assert steps["virtual_contacts"]["n_r"] == (1.0 if "V" in parts else 0.0)
-        assert p.dataset == "uniaxial_E1GPa_P0.1MPa" and p.inference["method"] == 3
+        assert p.dataset == "uniaxial_E1GPa_P0.1MPa" and p.settings["method"] == 3
 
 
 @pytest.mark.parametrize("name, table", [("table07", "table_VII"), ("table08", "table_VIII"), ("table09", "table_IX"),
@@ -182,7 +182,7 @@ def _reading_point(small: str, reading: str, n_c: float = 0.05):
 
     chain = (("stress_noise", {"scale": 1.0}), ("missing_stresses", {"n_p": 0.5}), ("missing_contacts", {"n_c": n_c}))
     return Point(scenario="readings", labels={}, dataset=small, chain=chain,
-                 inference={"method": 3, "norm": 2, "lam": 1.0, "reading": reading}, seed=7, replicate=0,
+                 settings={"method": 3, "norm": 2, "lam": 1.0, "reading": reading}, seed=7, replicate=0,
                  evaluator="harness.evaluators.paper_readings:evaluate_reading")
 
 
@@ -200,7 +200,7 @@ def test_readings_find_the_deleted_contacts_and_agree_with_the_default_evaluator
     assert deleted.sum() == exact.n_contacts - measured.n_contacts == round(0.05 * exact.n_contacts)
     spec = evaluate_reading(point)
     assert spec.status == "optimal" and spec.metrics["n_deleted"] == deleted.sum()
-    default = run_point(replace(point, evaluator="inference", inference={"method": 3, "norm": 2, "lam": 1.0}))
+    default = run_point(replace(point, evaluator="inference", settings={"method": 3, "norm": 2, "lam": 1.0}))
     assert spec.metrics["f_e"] == pytest.approx(default["metrics"]["f_e"], rel=1e-4)
     counted = evaluate_reading(_reading_point(small, "f_e_counts_deleted"))
     assert counted.metrics["f_e"] > spec.metrics["f_e"]  # the deleted contacts add their |f_GT| to the error

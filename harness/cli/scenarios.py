@@ -117,7 +117,7 @@ def _close(name: str, known: list[str]) -> str:
 def with_overrides(scenarios: list[Scenario], args) -> list[Scenario]:
     """The scenarios with the --set overrides applied (validated against each)."""
     assignments = [parse_assignment(a) for a in args.overrides]
-    return [apply_overrides(s, assignments) if s.kind == "inference" else s for s in scenarios]
+    return [apply_overrides(s, assignments) if s.kind == "sweep" else s for s in scenarios]
 
 
 class _Progress:

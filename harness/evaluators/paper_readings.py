@@ -39,12 +39,13 @@ from ..errors import UserError
 from ..inference import InferenceSettings, infer
 from ..inference.api import solve_settings
 from ..inference.problem import build_problem
-from ..inference.solvers import get_solver
+from ..inference.solvers import DEFAULT_SOLVER, get_solver
 from ..inference.metrics import force_errors
 from ..mechanics.operators import stresses_from_forces
 from ..data.perturbations import apply_chain
-from ..sweep.evaluate import PointResult
-from ..sweep.spec import Point
+from ..registry import EVALUATORS, SOLVERS
+from ..sweep.model import Point
+from ..sweep.point_result import PointResult
 
 log = logging.getLogger(__name__)
 
@@ -94,8 +95,8 @@ def _solve(measured: Dataset, settings, drop_balance_of: np.ndarray | None = Non
 
 
 def evaluate_reading(point: Point) -> PointResult:
-    """Perturb, infer and measure one point under ``point.inference["reading"]``."""
-    inference = dict(point.inference)
+    """Perturb, infer and measure one point under ``point.settings["reading"]``."""
+    inference = dict(point.settings)
     reading = inference.pop("reading", "spec")
     if reading not in READINGS:
         raise UserError(f"unknown reading {reading!r}; known: {', '.join(READINGS)}")
@@ -145,3 +146,12 @@ def evaluate_reading(point: Point) -> PointResult:
                "n_withheld": float(np.isnan(measured.stress_pa).any(axis=1).sum()),
                "n_virtual": float(measured.virtual_mask.sum())}
     return PointResult(metrics=metrics, status=status)
+
+
+def key_parts(point: Point, canonical: dict) -> dict:
+    """The back-end it will use, picked by name at run time (out of reach of its code closure)."""
+    solver = canonical.get("solver", DEFAULT_SOLVER)
+    return {"code": {"solver": SOLVERS.get(solver).code_hash}} if solver in SOLVERS else {}
+
+
+EVALUATORS.register("paper_readings", evaluate_reading, table="inference", key=key_parts)

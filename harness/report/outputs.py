@@ -428,7 +428,7 @@ def _write_outputs_into(scenario: Scenario, records: list[PointRecord], summary:
         "dataset_sha256": sorted({r.material["dataset_sha256"] for r in records}),
         "source_sha256": sorted({r.material["source_sha256"] for r in records}),
         "solvers": sorted({f"{r.material['solver']['name']} {r.material['solver']['version']}" for r in records
-                           if r.material["solver"]["name"]}),
+                           if r.material.get("solver", {}).get("name")}),
         "methods": sorted({f"{r.material['method']['name']} {r.material['method']['version']}" for r in records
                            if r.material.get("method")}),
         "evaluators": sorted({f"{r.point.evaluator} (code {r.material['code']['evaluator'][:12]})" for r in records}),

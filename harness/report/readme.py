@@ -43,7 +43,7 @@ def _settings(s: Scenario) -> list[str]:
     chain = " → ".join(f"{st['step']}({', '.join(f'{k}={v}' for k, v in st.items() if k != 'step')})"
                        for st in s.chain) or "none"
     lines.append(f"- perturbation chain: {chain}")
-    inf = ", ".join(f"{k}={v}" for k, v in s.inference.items()) or "defaults"
+    inf = ", ".join(f"{k}={v}" for k, v in s.settings.items()) or "defaults"
     lines.append(f"- inference: {inf} (defaults: method 3, j = 2, lambda = 1, sum of unsquared norms, "
                  "exact second-order cone, solver auto: the structured interior point ipm where it applies, "
                  "Clarabel otherwise)")

@@ -58,7 +58,7 @@ def run_scenarios(scenarios: list[Scenario], results_dir: Path, cache: PointCach
     t0 = time.perf_counter()
     started = datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
     out = Regeneration(summary=None)
-    inference = [s for s in scenarios if s.kind == "inference"]
+    inference = [s for s in scenarios if s.kind == "sweep"]
     points_of: dict[str, list] = {}
     for s in inference:
         missing: dict[str, str] = {}

@@ -1,13 +1,14 @@
 """On-disk point cache: one JSON file per point, named by a hash of everything the point depends on.
 
 The key covers the dataset's content, the perturbation chain (and its seed/replicate when
-the chain draws random numbers), the canonical inference settings, and the code the point
-runs, read from what is registered: each step's code, the method's, the solver's, the
-reader's and the evaluator's (``harness.registry.code_hash``: a function's source and the
-functions it calls), with outside plugins' versions. Adding a perturbation or editing an
-unrelated one changes no other point's key. The metrics are not in the key: an entry keeps
-the inferred forces and the hash of the metric code it was measured with, and a change of
-a metric re-measures the stored forces without a solve (``harness.sweep.runner``).
+the chain draws random numbers), the evaluator's settings in its canonical form, and the
+code the point runs, read from what is registered: each step's code, the evaluator's and
+the parts the evaluator declares (``key``: e.g. the method's, the back-end's and the
+reader's; ``harness.registry.code_hash``: a function's source and the functions it calls),
+with outside plugins' versions. Adding a perturbation or editing an unrelated one changes
+no other point's key. An evaluator that declares ``remeasure`` keeps its metrics out of the
+key: an entry keeps the forces and the hash of the metric code it was measured with, and a
+change of a metric re-measures the stored forces without a solve (``harness.sweep.runner``).
 Nothing else (plot options, labels, titles) enters it. Entries are written to a temporary
 file and moved into place with ``os.replace``, so a killed run never leaves a torn entry.
 """
@@ -27,10 +28,9 @@ from typing import Any
 import numpy as np
 
 from ..files import STALE_TMP_S, atomic_write_text
-from ..inference.solvers import DEFAULT_SOLVER
 from ..data.perturbations import chain_draws
 from ..paths import DEFAULT_POINT_CACHE
-from ..registry import METHODS, METRICS, PERTURBATIONS, SOLVERS, code_hash
+from ..registry import EVALUATORS, PERTURBATIONS, code_hash
 
 log = logging.getLogger(__name__)
 
@@ -60,72 +60,45 @@ def dataset_hash(folder: str | Path) -> str:
     return _dataset_hash(str(folder), stamp)
 
 
-def code_material(point, canonical_inference: dict[str, Any]) -> dict[str, str]:
-    """Hashes of the code a point runs: evaluator, each step, and for the default evaluator
-    the method, its solver and the dataset reader."""
-    from ..io.readers import reader_for
+def code_material(point, canonical: dict[str, Any]) -> dict[str, str]:
+    """Hashes of the code a point runs: the evaluator's, each step's, and those its evaluator
+    declares (``key``'s ``"code"``)."""
+    return _code(point, _declared(point, canonical))
 
+
+def _code(point, declared: dict[str, Any]) -> dict[str, str]:
     code = {"evaluator": _evaluator_hash(point.evaluator)}
     for k, (name, _) in enumerate(point.chain):
         code[f"step{k}:{name}"] = PERTURBATIONS.get(name).code_hash
-    if point.evaluator == "inference":
-        code["method"] = METHODS.get(canonical_inference["method_name"]).code_hash
-        if canonical_inference.get("solver"):
-            code["solver"] = SOLVERS.get(canonical_inference["solver"]).code_hash
-        code["reader"] = reader_for(point.dataset).code_hash
-    elif point.inference:
-        # another evaluator that infers (e.g. the paper readings) picks its back-end by name
-        # at run time, out of reach of its code closure: hash the back-end it will use
-        solver = point.inference.get("solver", DEFAULT_SOLVER)
-        if solver in SOLVERS:
-            code["solver"] = SOLVERS.get(solver).code_hash
+    code.update(declared.get("code", {}))
     return code
+
+
+def _declared(point, canonical: dict[str, Any]) -> dict[str, Any]:
+    key = EVALUATORS.get(point.evaluator).capabilities["key"]
+    return key(point, canonical) if key else {}
 
 
 @lru_cache(maxsize=32)
 def _evaluator_hash(evaluator: str) -> str:
-    from .evaluate import get_evaluator
-
-    if evaluator == "inference":
-        from .inference_eval import solve_point
-        return code_hash(solve_point)
-    return code_hash(get_evaluator(evaluator))
+    return code_hash(EVALUATORS.get(evaluator).capabilities["code"])
 
 
-def metrics_code_hash() -> str:
-    """Hash of every registered metric's code and of the code that measures a point: an
-    entry measured with another hash is re-measured from its stored forces."""
-    from .inference_eval import measure_point
-
-    h = hashlib.sha256(code_hash(measure_point).encode())
-    for e in METRICS.entries():
-        h.update(f"{e.name}:{e.code_hash}".encode())
-    return h.hexdigest()
-
-
-def solver_version(name: str | None) -> str:
-    """Version of a registered solver back-end ('absent' if not registered)."""
-    if not name:
-        return "none"
-    return SOLVERS.get(name).version if name in SOLVERS else "absent"
-
-
-def key_material(point, canonical_inference: dict[str, Any]) -> dict[str, Any]:
-    """Everything a point's result depends on, as a JSON-able dict."""
+def key_material(point, canonical: dict[str, Any]) -> dict[str, Any]:
+    """Everything a point's result depends on, as a JSON-able dict (the settings under the
+    name of the evaluator's table)."""
     random = chain_draws(point.chain)
-    solver = canonical_inference.get("solver")
-    code = code_material(point, canonical_inference)
-    method = canonical_inference.get("method_name")
+    declared = _declared(point, canonical)
+    code = _code(point, declared)
     return {
+        **{k: v for k, v in declared.items() if k != "code"},
         "cache_format": CACHE_FORMAT,
         "evaluator": point.evaluator,
         "dataset_sha256": dataset_hash(point.dataset),
         "chain": [[name, params] for name, params in point.chain],
         "seed": point.seed if random else None,
         "replicate": point.replicate if random else None,
-        "inference": canonical_inference,
-        "method": {"name": method, "version": METHODS.get(method).version} if method else None,
-        "solver": {"name": solver, "version": solver_version(solver)},
+        EVALUATORS.get(point.evaluator).capabilities["table"]: canonical,
         "code": code,
         "source_sha256": hashlib.sha256(json.dumps(code, sort_keys=True).encode()).hexdigest(),
     }

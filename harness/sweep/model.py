@@ -6,6 +6,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from ..registry import DEFAULT_EVALUATOR, DEFAULT_SETTINGS_TABLE
+
 #: columns of the tidy table that an axis may not be named after (an axis named like a
 #: dataset column, e.g. ``geometry``, must carry the same values)
 RESERVED = {"replicate", "chain", "seed", "ok", "status", "failure", "cached", "elapsed_s", "n_replicates"}
@@ -13,16 +15,17 @@ RESERVED = {"replicate", "chain", "seed", "ok", "status", "failure", "cached", "
 
 @dataclass(frozen=True)
 class Point:
-    """One inference run: a fully resolved configuration plus the labels that place it in the sweep."""
+    """One evaluation: a fully resolved configuration plus the labels that place it in the sweep.
+    ``settings``: the keys of the evaluator's table (the scenario's, with the case's merged in)."""
 
     scenario: str
     labels: dict[str, Any]
     dataset: str
     chain: tuple[tuple[str, dict[str, Any]], ...]
-    inference: dict[str, Any]
+    settings: dict[str, Any]
     seed: int
     replicate: int
-    evaluator: str = "inference"
+    evaluator: str = DEFAULT_EVALUATOR
     contact_arrays: bool = False
     #: modules or "file.py" paths imported before the point runs (they register plugins)
     plugins: tuple[str, ...] = ()
@@ -36,7 +39,9 @@ class Point:
 
 @dataclass(frozen=True)
 class Scenario:
-    """A parsed scenario file; ``raw`` keeps the file's full content for provenance."""
+    """A parsed scenario file; ``raw`` keeps the file's full content for provenance.
+    ``settings``: the keys of the table ``table`` that the evaluator reads (its settings);
+    ``kind``: "sweep" (points run by an evaluator) or "dem" (a DEM protocol, no points)."""
 
     name: str
     path: Path
@@ -48,7 +53,7 @@ class Scenario:
     seed: int
     replicates: int
     dataset: str
-    inference: dict[str, Any]
+    settings: dict[str, Any]
     chain: list[dict[str, Any]]
     sweep: dict[str, list[Any]]
     cases: dict[str, list[dict[str, Any]]]
@@ -57,6 +62,7 @@ class Scenario:
     expect: list[dict[str, Any]]
     raw: dict[str, Any] = field(repr=False)
     plugins: tuple[str, ...] = ()
+    table: str = DEFAULT_SETTINGS_TABLE
 
     @property
     def axes(self) -> list[str]:

@@ -1,34 +1,33 @@
 """``--set KEY=VALUE`` overrides of a scenario's settings, for ``harness run`` and ``harness compare``.
 
 A key is a dotted path into the scenario table: ``seed``, ``replicates``,
-``inference.<field>`` (a field of ``InferenceSettings`` for the default evaluator; the
-file's own inference keys for a custom one) or ``sweep.<axis>`` (an axis the file already
-has; the value is a list). The value is read as a TOML value (``1e-4``, ``true``,
-``[0.1, 1.0]``, ``"osqp"``); text that is not TOML is taken as a string (``osqp``).
-An inference override applies to every point: it also replaces the same key where a case
-sets it. Unknown keys are an error naming the allowed ones.
+``<table>.<field>`` (the evaluator's settings table and a field it declares, else one of
+the file's own keys of that table) or ``sweep.<axis>`` (an axis the file already has; the
+value is a list). The value is read as a TOML value (``1e-4``, ``true``, ``[0.1, 1.0]``,
+``"osqp"``); text that is not TOML is taken as a string (``osqp``). A settings override
+applies to every point: it also replaces the same key where a case sets it. Unknown keys are an error naming the allowed ones.
 """
 
 from __future__ import annotations
 
 import copy
-import dataclasses
 import difflib
 import tomllib
 from typing import Any
 
 from ..errors import UserError
+from ..registry import EVALUATORS
 from .spec import Scenario, parse_scenario
 
 _TOP = ("seed", "replicates")
 
 
 def parse_assignment(text: str) -> tuple[str, Any]:
-    """``"inference.tol=1e-4"`` -> ``("inference.tol", 1e-4)``."""
+    """``"seed=3"`` -> ``("seed", 3)``, ``"<table>.tol=1e-4"`` -> ``("<table>.tol", 1e-4)``."""
     key, sep, value = text.partition("=")
     key = key.strip()
     if not sep or not key or not value.strip():
-        raise UserError(f"--set {text!r}: expected KEY=VALUE, e.g. --set inference.tol=1e-4")
+        raise UserError(f"--set {text!r}: expected KEY=VALUE, e.g. --set seed=3 or --set sweep.x=[1, 2]")
     try:
         parsed = tomllib.loads(f"v = {value.strip()}")["v"]
     except tomllib.TOMLDecodeError:
@@ -38,13 +37,14 @@ def parse_assignment(text: str) -> tuple[str, Any]:
 
 def allowed_keys(scenario: Scenario) -> list[str]:
     """The dotted keys ``--set`` accepts for this scenario."""
-    if scenario.evaluator == "inference":
-        from ..inference import InferenceSettings
+    fields = _fields(scenario)
+    names = list(fields) if fields is not None else sorted(scenario.settings)
+    return [*_TOP, *(f"{scenario.table}.{k}" for k in names), *(f"sweep.{a}" for a in scenario.sweep)]
 
-        inference = [f.name for f in dataclasses.fields(InferenceSettings)]
-    else:
-        inference = sorted(scenario.inference)
-    return [*_TOP, *(f"inference.{k}" for k in inference), *(f"sweep.{a}" for a in scenario.sweep)]
+
+def _fields(scenario: Scenario) -> dict[str, Any] | None:
+    """{setting: default} the scenario's evaluator declares (None: it declares none)."""
+    return EVALUATORS.get(scenario.evaluator).capabilities["fields"]
 
 
 def _check(scenario: Scenario, key: str, value: Any) -> None:
@@ -57,11 +57,9 @@ def _check(scenario: Scenario, key: str, value: Any) -> None:
         raise UserError(f"--set {key}={value!r}: an integer is expected")
     if key.startswith("sweep.") and (not isinstance(value, list) or not value):
         raise UserError(f"--set {key}={value!r}: a non-empty list is expected, e.g. {key}=[0.1, 1.0]")
-    if key.startswith("inference.") and scenario.evaluator == "inference":
-        from ..inference import InferenceSettings
-
-        field = key.split(".", 1)[1]
-        default = {f.name: f.default for f in dataclasses.fields(InferenceSettings)}[field]
+    fields = _fields(scenario)
+    if key.startswith(f"{scenario.table}.") and fields is not None:
+        default = fields[key.split(".", 1)[1]]
         numeric = isinstance(default, (int, float)) and not isinstance(default, bool)
         if numeric and (isinstance(value, (str, bool)) or not isinstance(value, (int, float))):
             raise UserError(f"--set {key}={value!r}: a number is expected (default {default!r})")
@@ -79,14 +77,14 @@ def apply_overrides(scenario: Scenario, assignments: list[tuple[str, Any]]) -> S
             raw[section] = value
             continue
         raw.setdefault(section, {})[field] = value
-        if section == "inference":
+        if section == scenario.table:
             for cases in raw.get("cases", {}).values():
                 for case in cases:
-                    if field in case.get("inference", {}):
-                        case["inference"][field] = value
+                    if field in case.get(section, {}):
+                        case[section][field] = value
     return parse_scenario(raw, scenario.path)
 
 
 def describe(assignments: list[tuple[str, Any]]) -> str:
-    """``inference.tol=0.0001, seed=3`` (for messages)."""
+    """``seed=3, sweep.x=[1, 2]`` (for messages)."""
     return ", ".join(f"{k}={v!r}" if isinstance(v, str) else f"{k}={v}" for k, v in assignments)

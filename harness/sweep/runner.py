@@ -22,9 +22,9 @@ from pathlib import Path
 from typing import Any
 
 from ..files import KeyLock
-from .cache import PointCache, key_material, metrics_code_hash, point_key
+from .cache import PointCache, key_material, point_key
 from .point_result import decode_array, encode_array
-from .evaluate import canonical_settings, run_point
+from .evaluate import canonical_settings, get_evaluator, run_point
 from ..workers import execute
 from .spec import Point
 
@@ -66,13 +66,14 @@ def run_points(points: Sequence[Point], cache: PointCache, *, executor: str = "p
     need_arrays = {k for p, k in zip(points, keys) if p.contact_arrays}
     outcomes: dict[str, tuple[dict, bool]] = {}
     todo: dict[str, int] = {}  # key -> index of the first point with that key
-    metrics_code = metrics_code_hash()
+    metrics_code = _MeasureCode()
     for i, k in enumerate(keys):
         if k in outcomes or k in todo:
             continue
         entry = cache.get(k, need_arrays=k in need_arrays)
-        if entry is not None and points[i].evaluator == "inference" and entry.get("metrics_code") != metrics_code:
-            entry = _remeasure(points[i], entry, metrics_code, cache, k, k in need_arrays)
+        code = metrics_code(points[i].evaluator)
+        if entry is not None and code is not None and entry.get("metrics_code") != code:
+            entry = _remeasure(points[i], entry, code, cache, k, k in need_arrays)
         if entry is not None:
             outcomes[k] = (entry, True)
         else:
@@ -86,8 +87,9 @@ def run_points(points: Sequence[Point], cache: PointCache, *, executor: str = "p
     def finish(k: str, outcome: dict[str, Any], cached: bool) -> None:
         rec = PointRecord(tasks[k], k, materials[todo[k]], outcome, cached=cached)
         if outcome.get("ok") and not cached:
-            if tasks[k].evaluator == "inference":
-                outcome = {**outcome, "metrics_code": metrics_code}
+            code = metrics_code(tasks[k].evaluator)
+            if code is not None:
+                outcome = {**outcome, "metrics_code": code}
             cache.put(k, {**outcome, "material": materials[todo[k]]})
         elif not outcome.get("ok"):
             failures.append(rec)
@@ -121,6 +123,19 @@ def run_points(points: Sequence[Point], cache: PointCache, *, executor: str = "p
     n_shared = sum(1 for k in todo if outcomes[k][1])
     return RunSummary(records, n_computed=len(todo) - n_shared, n_cached=n_cached + n_shared, failures=failures,
                       wall_s=time.perf_counter() - t0)
+
+
+class _MeasureCode:
+    """evaluator name -> the hash of its metric code (None: it cannot re-measure), computed once per run."""
+
+    def __init__(self) -> None:
+        self._known: dict[str, str | None] = {}
+
+    def __call__(self, evaluator: str) -> str | None:
+        if evaluator not in self._known:
+            hook = get_evaluator(evaluator).capabilities["measure_code"]
+            self._known[evaluator] = hook() if hook else None
+        return self._known[evaluator]
 
 
 def _str(path: Path | None) -> str | None:
@@ -187,12 +202,10 @@ def _remeasure(point: Point, entry: dict[str, Any], metrics_code: str, cache: Po
                need_arrays: bool) -> dict[str, Any] | None:
     """A cached point measured with other metric code: recompute its metrics from the stored
     forces (no solve) and store the entry again; None (recompute) if it kept no forces."""
-    from .inference_eval import remeasure
-
     if "forces" not in entry:
         return None
-    metrics, arrays = remeasure(point, decode_array(entry["forces"]))
-    metrics["solve_time_s"] = entry.get("metrics", {}).get("solve_time_s", float("nan"))
+    remeasure = get_evaluator(point.evaluator).capabilities["remeasure"]
+    metrics, arrays = remeasure(point, decode_array(entry["forces"]), entry.get("metrics", {}))
     entry = {**entry, "metrics": metrics, "metrics_code": metrics_code,
              "arrays": {k: encode_array(v) for k, v in arrays.items()} if need_arrays else entry.get("arrays", {})}
     cache.put(key, entry)

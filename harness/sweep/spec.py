@@ -1,10 +1,11 @@
 """Scenario files (TOML) parsed into a Scenario, and its sweep expanded into Points.
 
-A scenario declares one dataset (a name, a path, or a ``${var}`` template), inference
-settings, an ordered perturbation chain, sweep axes (``[sweep]``: named lists of scalars,
-crossed) and labelled case axes (``[[cases.<axis>]]``: each case overrides ``dataset``,
-``inference`` keys, the whole ``chain``, appends steps after it (``chain_append``, so two
-axes can compose one chain), or sets variables), replicates and a seed.
+A scenario declares one dataset (a name, a path, or a ``${var}`` template), the settings
+of its evaluator (the table the evaluator reads, harness.registry.EVALUATORS), an ordered
+perturbation chain, sweep axes (``[sweep]``: named lists of scalars, crossed) and labelled
+case axes (``[[cases.<axis>]]``: each case overrides ``dataset``, keys of the settings
+table, the whole ``chain``, appends steps after it (``chain_append``, so two axes can
+compose one chain), or sets variables), replicates and a seed.
 A value ``"$var"`` is replaced by the variable's value; ``"...${var}..."`` is text templating.
 """
 
@@ -20,12 +21,15 @@ from typing import Any
 
 from ..errors import UserError
 from ..files import read_toml
+from ..registry import DEFAULT_EVALUATOR, DEFAULT_SETTINGS_TABLE
 from .model import RESERVED, Point, Scenario  # noqa: F401 -- the scenario model, re-exported
 from .validate import ScenarioError, validate_scenario
 
-KINDS = ("inference", "dem")
+#: a sweep's points are run by its evaluator; a DEM scenario runs a protocol (harness.report.regenerate)
+KINDS = ("sweep", "dem")
 _VAR = re.compile(r"\$\{(\w+)\}|\$(\w+)")
-_TOP_KEYS = {"title", "paper_ref", "order", "kind", "description", "seed", "replicates", "dataset", "inference",
+#: besides the evaluator's settings table
+_TOP_KEYS = {"title", "paper_ref", "order", "kind", "description", "seed", "replicates", "dataset",
              "chain", "sweep", "cases", "evaluator", "outputs", "expect", "dem_name", "plugins"}
 
 
@@ -37,12 +41,19 @@ def load_scenario(path: str | Path) -> Scenario:
 
 def parse_scenario(raw: dict[str, Any], path: Path) -> Scenario:
     """Validate a decoded scenario table (``path`` names the file in messages and the scenario)."""
-    unknown = set(raw) - _TOP_KEYS
-    if unknown:
-        raise ScenarioError(f"{path}: unknown key(s) {', '.join(sorted(unknown))}; known: {', '.join(sorted(_TOP_KEYS))}")
-    kind = raw.get("kind", "inference")
+    kind = raw.get("kind", "sweep")
     if kind not in KINDS:
         raise ScenarioError(f"{path}: kind must be one of {KINDS}, not {kind!r}")
+    plugins = tuple(_plugin_paths(raw.get("plugins", []), path))
+    evaluator = raw.get("evaluator", DEFAULT_EVALUATOR)
+    table = DEFAULT_SETTINGS_TABLE
+    if kind == "sweep":
+        import_plugins(plugins, path)  # they may register the evaluator
+        table = _evaluator_table(evaluator, path)
+    known = _TOP_KEYS | {table}
+    unknown = set(raw) - known
+    if unknown:
+        raise ScenarioError(f"{path}: unknown key(s) {', '.join(sorted(unknown))}; known: {', '.join(sorted(known))}")
     for key in ("title",):
         if key not in raw:
             raise ScenarioError(f"{path}: missing key {key!r}")
@@ -73,22 +84,33 @@ def parse_scenario(raw: dict[str, Any], path: Path) -> Scenario:
         name=path.stem, path=path, kind=kind, title=raw["title"], paper_ref=raw.get("paper_ref", ""),
         order=float(raw.get("order", 1e9)), description=raw.get("description", "").strip(),
         seed=int(raw.get("seed", 0)), replicates=replicates, dataset=raw.get("dataset", ""),
-        inference=dict(raw.get("inference", {})), chain=chain, sweep=sweep, cases=cases,
-        evaluator=raw.get("evaluator", "inference"), outputs=dict(raw.get("outputs", {})),
-        expect=list(raw.get("expect", [])), raw=raw, plugins=tuple(_plugin_paths(raw.get("plugins", []), path)),
+        settings=dict(raw.get(table, {})), chain=chain, sweep=sweep, cases=cases,
+        evaluator=evaluator, outputs=dict(raw.get("outputs", {})),
+        expect=list(raw.get("expect", [])), raw=raw, plugins=plugins, table=table,
     )
-    if kind == "inference":
-        import_plugins(scenario.plugins, path)
+    if kind == "sweep":
         # every step, setting and output checked before any point runs
         validate_scenario(scenario, expand(scenario, resolve=lambda name: name),
                           resolve=lambda name: resolve_dataset_for(scenario, name))
     return scenario
 
 
+def _evaluator_table(name: Any, path: Path) -> str:
+    """The settings table of the evaluator ``name`` (a ScenarioError naming the file if it is unknown)."""
+    from ..registry import EVALUATORS
+
+    if not isinstance(name, str):
+        raise ScenarioError(f"{path}: evaluator must be a name or 'module:function', not {name!r}")
+    try:
+        return EVALUATORS.get(name).capabilities["table"]
+    except UserError as err:
+        raise ScenarioError(f"{path}: evaluator: {err}") from None
+
+
 def import_plugins(plugins: tuple[str, ...], where: Path | str = "") -> None:
     """Import the modules or ``.py`` files a scenario names under ``plugins`` (their
     decorators register steps, metrics or methods); relative paths are from ``where``'s folder."""
-    from ..registry import RegistrationError, _import_file
+    from ..registry import RegistrationError, import_file
 
     for name in plugins:
         try:
@@ -96,7 +118,7 @@ def import_plugins(plugins: tuple[str, ...], where: Path | str = "") -> None:
                 path = Path(name)
                 if not path.is_absolute() and where:
                     path = Path(where).parent / path
-                _import_file(path.resolve()) if path.is_file() else _missing(path)
+                import_file(path.resolve()) if path.is_file() else _missing(path)
             else:
                 importlib.import_module(name)
         except (ImportError, RegistrationError) as err:
@@ -145,7 +167,7 @@ def expand(scenario: Scenario, resolve=None, missing: dict[str, str] | None = No
     for combo in itertools.product(*sweep_axes, *case_axes):
         env: dict[str, Any] = {}
         labels: dict[str, Any] = {}
-        dataset, inference, chain = scenario.dataset, dict(scenario.inference), copy.deepcopy(scenario.chain)
+        dataset, settings, chain = scenario.dataset, dict(scenario.settings), copy.deepcopy(scenario.chain)
         appended: list[dict[str, Any]] = []
         for axis, value in combo:
             if isinstance(value, dict):  # a case
@@ -154,8 +176,8 @@ def expand(scenario: Scenario, resolve=None, missing: dict[str, str] | None = No
                 for k, v in value.items():
                     if k == "dataset":
                         dataset = v
-                    elif k == "inference":
-                        inference.update(v)
+                    elif k == scenario.table:
+                        settings.update(v)
                     elif k == "chain":
                         chain = copy.deepcopy(v)
                     elif k == "chain_append":
@@ -170,7 +192,7 @@ def expand(scenario: Scenario, resolve=None, missing: dict[str, str] | None = No
         if not dataset:
             raise ScenarioError(f"{where}: no dataset: set 'dataset' at the top or in every case")
         dataset = _substitute(dataset, env, f"{where}: dataset")
-        inference = _substitute(inference, env, f"{where}: inference")
+        settings = _substitute(settings, env, f"{where}: {scenario.table}")
         steps = []
         for k, step in enumerate(_substitute(chain, env, f"{where}: chain")):
             params = {p: v for p, v in step.items() if p != "step"}
@@ -184,7 +206,7 @@ def expand(scenario: Scenario, resolve=None, missing: dict[str, str] | None = No
             continue
         for rep in range(scenario.replicates):
             points.append(Point(scenario=scenario.name, labels=labels, dataset=path, chain=tuple(steps),
-                                inference=inference, seed=scenario.seed, replicate=rep,
+                                settings=settings, seed=scenario.seed, replicate=rep,
                                 evaluator=scenario.evaluator, contact_arrays=scenario.contact_arrays,
                                 plugins=scenario.plugins))
     return points

@@ -1,6 +1,6 @@
 """Check a whole scenario before any point runs: every step against its registered
-signature and bounds, the inference settings against the method, the outputs against the
-plot kinds and the registered metrics. One message per problem, each naming the file, the
+signature and bounds, the settings against the evaluator, the outputs against the
+plot kinds and the metrics the evaluator reports. One message per problem, each naming the file, the
 key and the allowed values."""
 
 from __future__ import annotations
@@ -8,9 +8,8 @@ from __future__ import annotations
 from typing import TYPE_CHECKING, Any
 
 from ..errors import UserError
-from ..inference.metrics import metric_names
 from ..data.perturbations import check_step
-from ..registry import PERTURBATIONS
+from ..registry import EVALUATORS, PERTURBATIONS
 
 if TYPE_CHECKING:
     from .model import Point, Scenario
@@ -20,10 +19,8 @@ class ScenarioError(UserError):
     """A scenario file is malformed: the message names the file and the key."""
 
 PLOT_KINDS = ("curve", "binned", "pdf", "regression")
-#: per-contact arrays a binned or pdf plot may show (harness.inference.metrics.Evaluation.contact_arrays)
+#: per-contact arrays a binned or pdf plot may show (the metrics' Evaluation.contact_arrays)
 CONTACT_ARRAYS = ("f_gt_norm", "f_se_norm", "fn_se_norm", "f_e_norm", "theta_deg")
-#: metrics a point reports besides the registered ones
-EXTRA_METRICS = ("solve_time_s",)
 OUTPUT_KEYS = ("plot", "x", "y", "hue", "metrics", "table", "contact_arrays", "bins", "gaussian", "gaussian_of",
                "logx", "logy", "n_bins", "ranges", "ncols", "x_label", "x_scale", "published", "fits")
 TRENDS = ("increasing", "decreasing", "flat", "below", "above")
@@ -37,7 +34,7 @@ def validate_scenario(scenario: Scenario, points: list[Point], resolve=None) -> 
     left out and reported at run time instead)."""
     where = str(scenario.path)
     problems: list[str] = []
-    if scenario.kind != "inference":
+    if scenario.kind != "sweep":
         return
     if not points:
         problems.append("the sweep expands to zero points (an empty sweep or case axis?)")
@@ -51,8 +48,7 @@ def validate_scenario(scenario: Scenario, points: list[Point], resolve=None) -> 
         if len(missing) == len({p.dataset for p in points}):
             problems += [f"dataset: {msg}" for msg in missing.values()]
     problems += _chain_problems(points)
-    if scenario.evaluator == "inference":
-        problems += _inference_problems(points)
+    problems += _settings_problems(scenario, points)
     problems += _output_problems(scenario)
     if problems:
         raise ScenarioError(f"{where}: {len(problems)} problem(s):\n  - " + "\n  - ".join(dict.fromkeys(problems)))
@@ -74,26 +70,28 @@ def _chain_problems(points: list[Point]) -> list[str]:
     return out
 
 
-def _inference_problems(points: list[Point]) -> list[str]:
-    from .inference_eval import canonical_inference_settings
-
+def _settings_problems(scenario: Scenario, points: list[Point]) -> list[str]:
+    canonical = EVALUATORS.get(scenario.evaluator).capabilities["settings"]
+    if canonical is None:
+        return []
     out, seen = [], set()
     for p in points:
-        key = repr(sorted(p.inference.items(), key=str))
+        key = repr(sorted(p.settings.items(), key=str))
         if key in seen:
             continue
         seen.add(key)
         try:
-            canonical_inference_settings(p.inference)
+            canonical(p.settings)
         except UserError as err:
-            out.append(f"inference: {err}")
+            out.append(f"{scenario.table}: {err}")
     return out
 
 
 def _output_problems(s: Scenario) -> list[str]:
     o, out = s.outputs, []
-    custom = s.evaluator != "inference"
-    metrics = set(metric_names()) | set(EXTRA_METRICS)
+    reported = EVALUATORS.get(s.evaluator).capabilities["metrics"]
+    custom = reported is None
+    metrics = set() if custom else set(reported())
     columns = set(s.axes) | set(DATASET_COLUMNS)
     for key in o:
         if key not in OUTPUT_KEYS:

@@ -1,7 +1,8 @@
 """The default point evaluator: perturb a ground-truth dataset, run a registered method on
 what an experiment would see, measure the errors with every registered metric.
 
-It is split in two so that the cache can tell them apart: ``solve_point`` (dataset, chain,
+Registered as the evaluator "inference" (harness.registry.EVALUATORS), reading the
+scenario's ``[inference]`` table. It is split in two so that the cache can tell them apart: ``solve_point`` (dataset, chain,
 method: what the cache key covers) and ``measure_point`` (the metrics, recomputed from the
 cached forces whenever a metric changes, without a solve). Errors follow spec section 7
 (harness.inference.metrics): the inferred stresses K_st f / V use the perturbed geometry, as an
@@ -12,6 +13,7 @@ reference stresses are the exact ground-truth ones, so deleted contacts count as
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import logging
 from typing import TYPE_CHECKING, Any
 
@@ -23,12 +25,12 @@ from ..inference.methods import BUILTIN_EQ12, MethodResult, method_name, run_met
 from ..inference.metrics import Evaluation, measure
 from ..mechanics.operators import stresses_from_forces
 from ..data.perturbations import apply_chain
-from ..io.readers import load_dataset
-from ..registry import METHODS
-from .point_result import PointResult
+from ..io.readers import load_dataset, reader_for
+from ..registry import EVALUATORS, METHODS, METRICS, SOLVERS, code_hash
+from ..sweep.point_result import PointResult
 
 if TYPE_CHECKING:
-    from .model import Point
+    from ..sweep.model import Point
 
 log = logging.getLogger(__name__)
 
@@ -82,7 +84,7 @@ def perturbed(point: Point) -> tuple[Dataset, Dataset]:
 def solve_point(point: Point) -> tuple[Dataset, Dataset, MethodResult]:
     """Perturb and run the point's method (status kept even when not optimal)."""
     exact, measured = perturbed(point)
-    name, settings = method_settings(canonical_inference_settings(point.inference))
+    name, settings = method_settings(canonical_inference_settings(point.settings))
     return exact, measured, run_method(METHODS.get(name), measured, settings)
 
 
@@ -103,7 +105,56 @@ def evaluate_inference(point: Point) -> PointResult:
     return PointResult(metrics=metrics, status=res.status, arrays=arrays, info=info, forces_n=res.forces_n)
 
 
-def remeasure(point: Point, forces_n: np.ndarray) -> tuple[dict[str, float], dict[str, np.ndarray]]:
-    """Metrics of a cached point from its stored forces (no solve)."""
+def remeasure(point: Point, forces_n: np.ndarray, stored: dict[str, float]) -> tuple[dict[str, float], dict[str, np.ndarray]]:
+    """Metrics of a cached point from its stored forces (no solve); the solve time is the stored one."""
     exact, measured = perturbed(point)
-    return measure_point(exact, measured, forces_n)
+    metrics, arrays = measure_point(exact, measured, forces_n)
+    metrics["solve_time_s"] = stored.get("solve_time_s", float("nan"))
+    return metrics, arrays
+
+
+def key_parts(point: Point, canonical: dict[str, Any]) -> dict[str, Any]:
+    """Cache-key parts of a point beyond ``solve_point``'s code: the method's and the
+    back-end's names, versions and code, and the dataset reader's code (all picked by name
+    at run time)."""
+    name, solver = canonical["method_name"], canonical.get("solver")
+    method = METHODS.get(name)
+    code = {"method": method.code_hash, "reader": reader_for(point.dataset).code_hash}
+    if solver:
+        code["solver"] = SOLVERS.get(solver).code_hash
+    return {"method": {"name": name, "version": method.version},
+            "solver": {"name": solver, "version": solver_version(solver)}, "code": code}
+
+
+def solver_version(name: str | None) -> str:
+    """Version of a registered solver back-end ('absent' if not registered, 'none' if no name)."""
+    if not name:
+        return "none"
+    return SOLVERS.get(name).version if name in SOLVERS else "absent"
+
+
+def measure_code() -> str:
+    """Hash of every registered metric's code and of the code that measures a point: an
+    entry measured with another hash is re-measured from its stored forces."""
+    h = hashlib.sha256(code_hash(measure_point).encode())
+    for e in METRICS.entries():
+        h.update(f"{e.name}:{e.code_hash}".encode())
+    return h.hexdigest()
+
+
+def metrics_reported() -> list[str]:
+    """Every registered metric and the solve time."""
+    from ..inference.metrics import metric_names
+
+    return [*metric_names(), "solve_time_s"]
+
+
+def _fields() -> dict[str, Any]:
+    from ..inference import InferenceSettings
+
+    return {f.name: f.default for f in dataclasses.fields(InferenceSettings)}
+
+
+EVALUATORS.register("inference", evaluate_inference, table="inference", settings=canonical_inference_settings,
+                    key=key_parts, code=solve_point, measure_code=measure_code, remeasure=remeasure,
+                    fields=_fields(), metrics=metrics_reported)
