@@ -14,6 +14,7 @@ import pytest
 from numpy.testing import assert_allclose
 
 from harness.data.dataset import Dataset
+from harness.errors import UserError
 from harness.dem.runner import GLOBAL_TOL, PARTICLE_TOL
 from harness.mechanics.equilibrium import equilibrium_report
 from harness.inference import build_problem, infer
@@ -197,3 +198,11 @@ def test_deck_rerun_gives_a_static_packing(tmp_path):
     assert fresh.meta["equilibrium"]["max_force_residual"] <= PARTICLE_TOL
     result = infer(fresh)
     assert np.linalg.norm(result.forces_n - fresh.force_n) / np.linalg.norm(fresh.force_n) < 1e-6
+
+
+def test_missing_sidecar_is_named(tmp_path):
+    folder = tmp_path / "run"
+    shutil.copytree(LAMMPS_RUN, folder, ignore=shutil.ignore_patterns("lammps.toml"))
+    with pytest.raises(UserError, match=r"run: holds dumps \(atoms.dump, pairs.dump\) but no lammps.toml, the "
+                                        r"sidecar .*docs/lammps.md"):
+        read_dataset(folder)

@@ -279,3 +279,40 @@ def test_all_stresses_blank(folder):
     edit(folder, "particles", lambda f: f.assign(s11=""))
     with pytest.raises(MeasuredDataError, match="every particle's stress is blank"):
         read_measured(folder)
+
+
+def _radius_times(folder: Path, factor: float, drop_volume: bool = False) -> None:
+    def fn(f):
+        f["radius"] = (f["radius"].astype(float) * factor).astype(str)
+        return f.drop(columns="volume") if drop_volume else f
+    edit(folder, "particles", fn)
+
+
+def test_radius_in_micrometres_against_volume_names_the_units(folder):
+    _radius_times(folder, 1000.0)  # 0.5 mm written as 500 (um) in a folder whose length unit is mm
+    with pytest.raises(MeasuredDataError, match=r"particles.csv: radius and volume disagree for 80 of 80 particles.*"
+                                               r"radii look 1000 times too large for the volumes: likely radii in um "
+                                               r"with volumes in mm\^3"):
+        read_measured(folder)
+
+
+def test_radius_in_micrometres_without_volume_names_the_units(folder):
+    _radius_times(folder, 1000.0, drop_volume=True)
+    with pytest.raises(MeasuredDataError, match=r"contacts.csv: 240 of 240 contact points are off the particles' "
+                                               r"surfaces.*radii look 1000 times too large for the positions: likely "
+                                               r"radii in um with positions in mm"):
+        read_measured(folder)
+
+
+def test_radius_in_metres_with_positions_in_millimetres(folder):
+    _radius_times(folder, 1e-3, drop_volume=True)  # radii 1000 times too small
+    with pytest.raises(MeasuredDataError, match=r"radii look 1000 times too small for the positions: likely radii "
+                                               r"in m with positions in mm"):
+        read_measured(folder)
+
+
+def test_one_grain_with_its_own_volume_is_a_warning(folder):
+    setcell(folder, "particles", 4, "volume", "2.0")  # a 0.5 mm sphere has 0.524 mm^3
+    md = read_measured(folder)
+    assert any("line 6 (particle id 5): volume is 3.82 times the sphere volume of its radius (1 such particle(s))"
+               in w for w in md.warnings)

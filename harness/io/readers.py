@@ -19,7 +19,7 @@ from ..data.dataset import Dataset
 from ..errors import UserError
 from ..paths import SHIPPED
 from ..registry import READERS
-from .lammps import is_lammps_folder, read_lammps
+from .lammps import SIDECAR as LAMMPS_SIDECAR, is_lammps_folder, read_lammps
 
 
 def _is_harness_folder(path: Path) -> bool:
@@ -50,6 +50,11 @@ def resolve_dataset(name_or_path: str | Path) -> Path:
     if stages:  # a `harness dem run` folder: its datasets are its stages
         raise UserError(f"{path} is a DEM run folder; its datasets are "
                         + ", ".join(str(s.parent) for s in stages))
+    dumps = sorted(p.name for p in path.glob("*.dump")) if path.is_dir() else []
+    if dumps:
+        raise UserError(f"{path}: holds dumps ({', '.join(dumps[:3])}) but no {LAMMPS_SIDECAR}, the sidecar with the "
+                        "materials and walls the dumps do not carry (docs/lammps.md; an example: "
+                        "tests/data/lammps_small/lammps.toml)")
     known = sorted(p.name for p in SHIPPED.glob("*") if _is_harness_folder(p))
     close = difflib.get_close_matches(str(name_or_path), known, n=3, cutoff=0.6)
     hint = f"did you mean {', '.join(close)}?" if close else f"e.g. {', '.join(known[:4])}"

@@ -23,6 +23,7 @@ from ..data.sign_convention import stress_sign_problem
 from ..data.table_checks import FORMATS, Table, did_you_mean, read_frame, show, surface_gaps
 from ..data.table_checks import find_table as _find_table
 from .errors import MeasuredDataError
+from .unit_checks import contact_scale_mismatch, radius_volume_mismatch
 from ..registry import READERS
 
 log = logging.getLogger(__name__)
@@ -114,6 +115,8 @@ def read_measured(folder: str | Path) -> MeasuredData:
     for arr, col in ((radius, "radius"), (volume, "volume")):
         if arr is not None:
             pt.fail(arr <= 0, lambda r, col=col: f"{col} must be > 0")
+    if radius is not None and volume is not None:
+        _radius_volume_check(pt, radius, volume, cfg, warnings)
     if radius is None:
         radius = np.cbrt(3 * volume / (4 * np.pi))
     if volume is None:
@@ -218,6 +221,8 @@ def read_measured(folder: str | Path) -> MeasuredData:
     gap_p, gap_q = surface_gaps(point, centre, radius, p, q, is_wall, w, wall_point, wall_normal)
     qq = np.where(is_wall, 0, q)  # a particle index for every row (walls masked below)
     far_p, far_q = gap_p > tol, gap_q > tol
+    if unit_error := contact_scale_mismatch(centre, radius, p, q, is_wall, far_p | far_q, cfg.length_unit, L):
+        raise MeasuredDataError(f"{ct.path}: {unit_error}")
     ct.fail(far_p, lambda r: f"contact point is {gap_p[r]:.3g} radii from the surface of particle {pid[p[r]]} "
                              f"(tolerance {tol:g}; [validation] contact_point_tolerance)")
     ct.fail(far_q, lambda r: (f"contact point is {gap_q[r]:.3g} radii (of particle {pid[p[r]]}) from the plane of "
@@ -281,6 +286,21 @@ def read_measured(folder: str | Path) -> MeasuredData:
     if wall_path is not None:
         sources["walls"] = str(wall_path)
     return MeasuredData(ds, cfg, cid.to_numpy(str), folder, tuple(warnings), sources)
+
+
+def _radius_volume_check(pt: Table, radius: np.ndarray, volume: np.ndarray, cfg: MeasuredConfig,
+                         warnings: list[str]) -> None:
+    """A unit mistake between the radius and volume columns is an error; single grains whose
+    volume is not near their radius's sphere are a warning."""
+    unit_error, off = radius_volume_mismatch(radius, volume, cfg.length_unit, cfg.length_unit_m)
+    if unit_error:
+        raise MeasuredDataError(f"{pt.path}: {unit_error}")
+    if off.any():
+        r = int(np.flatnonzero(off)[0])
+        ratio = volume[r] / (4.0 / 3.0 * np.pi * radius[r] ** 3)
+        warnings.append(f"{pt.where(r)}: volume is {ratio:.3g} times the sphere volume of its radius "
+                        f"({int(off.sum())} such particle(s)); the volume enters the stresses, the radius "
+                        "kappa and the contact-point check")
 
 
 def topology_warnings(ds: Dataset, pt: Table | None = None) -> list[str]:
