@@ -534,9 +534,9 @@ def _evaluator_contract(name: str, obj: Any, caps: dict[str, Any]) -> dict[str, 
     - ``key(point, canonical) -> dict``: cache-key parts beyond the evaluator's own code
       (e.g. versions), with under ``"code"`` the hashes of code it picks by name at run time;
     - ``code``: the function whose code closure is the evaluator's (default: ``obj``);
-    - ``measure_code() -> str`` and ``remeasure(point, forces_n, stored_metrics) -> (metrics,
+    - ``measure_code() -> str`` and ``remeasure(point, forces_n, stored) -> (metrics,
       arrays)``: a cached point measured with other metric code is re-measured from its
-      stored forces;
+      stored forces (``stored``: the cached entry, its "metrics" and "info");
     - ``fields``: {setting: default} a ``--set`` may name (default: the scenario's own keys);
     - ``metrics() -> names``: the metrics it reports, checked against the outputs (default:
       any name)."""

@@ -21,13 +21,15 @@ import numpy as np
 
 from ..data.dataset import Dataset
 from ..errors import UserError
-from ..inference.methods import BUILTIN_EQ12, MethodResult, method_name, run_method
+from ..inference.api import centred_problem
+from ..inference.methods import BUILTIN_EQ12, MethodResult, measured_inputs, method_name, run_method
 from ..inference.metrics import Evaluation, measure
+from ..inference.optimal_set import OptimalSet, examine
 from ..mechanics.operators import stresses_from_forces
 from ..data.perturbations import apply_chain
 from ..io.readers import load_dataset, reader_for
 from ..registry import EVALUATORS, METHODS, METRICS, SOLVERS, code_hash
-from ..sweep.point_result import PointResult
+from ..sweep.point_result import PointResult, decode_array, encode_array
 
 if TYPE_CHECKING:
     from ..sweep.model import Point
@@ -88,6 +90,28 @@ def solve_point(point: Point) -> tuple[Dataset, Dataset, MethodResult]:
     return exact, measured, run_method(METHODS.get(name), measured, settings)
 
 
+def solve_and_examine(point: Point) -> tuple[Dataset, Dataset, MethodResult, OptimalSet | None]:
+    """Solve the point, then, for a method that solved an Eq. 12 problem, certify its
+    forces against the true ones and test whether the optimum pins them (spec 7a); the
+    result carries the reported forces (the settings' selection where the optimum does not
+    pin them) and the status corrected when the true forces beat the solver's point."""
+    exact, measured, res = solve_point(point)
+    if res.problem is None:
+        return exact, measured, res, None
+    settings = canonical_inference_settings(point.settings)
+    verdict = examine(res.problem, res.forces_n, float(res.info.get("objective", np.nan)), res.status == "optimal",
+                      tol=float(settings["tol"]), true_forces_n=measured.force_n,
+                      centred=lambda: centred_problem(measured_inputs(measured), res.problem))
+    reported, other = verdict.reported(res.forces_n, settings["selection"])
+    info = {**res.info, **verdict.record()}
+    if other is not None:
+        info["other_optimal_forces"] = encode_array(other, exact=True)
+    status = res.status
+    if verdict.refuted:
+        status, info["attempts"] = "inaccurate", [*info.get("attempts", []), verdict.refuted]
+    return exact, measured, dataclasses.replace(res, forces_n=reported, status=status, info=info), verdict
+
+
 def measure_point(exact: Dataset, measured: Dataset, forces_n: np.ndarray) -> tuple[dict[str, float], dict[str, np.ndarray]]:
     """Every registered metric and the per-contact arrays of one point's inferred forces."""
     unit = float(measured.meta.get("length_unit_m", 1.0))
@@ -96,20 +120,43 @@ def measure_point(exact: Dataset, measured: Dataset, forces_n: np.ndarray) -> tu
     return measure(ev), ev.contact_arrays()
 
 
+#: the metrics reported for the method's exact answer where it is known
+EXACT_METRICS = ("f_e", "theta_e_deg", "zeroed_fraction")
+
+
+def optimum_metrics(exact: Dataset, measured: Dataset, metrics: dict[str, float],
+                    info: dict[str, Any]) -> dict[str, float]:
+    """What the optimum says beyond the reported point's metrics: ``spread_<m>`` (how far
+    each metric moves to the other point of a non-identified optimum, recorded in ``info``),
+    ``exact_<m>`` (the metric of the method's exact answer, the true forces, where they
+    attain an identified optimum) and ``optimum_moved``."""
+    out: dict[str, float] = {"optimum_moved": float(info.get("optimum_moved", np.nan))}
+    if "other_optimal_forces" in info:
+        other, _ = measure_point(exact, measured, decode_array(info["other_optimal_forces"]))
+        out.update({f"spread_{k}": abs(v - other[k]) for k, v in metrics.items() if k in other})
+    if info.get("certified") and info.get("identified"):
+        known, _ = measure_point(exact, measured, measured.force_n)
+        out.update({f"exact_{k}": known[k] for k in EXACT_METRICS})
+    return out
+
+
 def evaluate_inference(point: Point) -> PointResult:
-    """Perturb, infer, measure one point."""
-    exact, measured, res = solve_point(point)
+    """Perturb, infer, examine the optimum, measure one point."""
+    exact, measured, res, _ = solve_and_examine(point)
     metrics, arrays = measure_point(exact, measured, res.forces_n)
+    metrics.update(optimum_metrics(exact, measured, metrics, res.info))
     metrics["solve_time_s"] = res.solve_seconds
     info = {**res.info, "iterations": res.iterations}
     return PointResult(metrics=metrics, status=res.status, arrays=arrays, info=info, forces_n=res.forces_n)
 
 
-def remeasure(point: Point, forces_n: np.ndarray, stored: dict[str, float]) -> tuple[dict[str, float], dict[str, np.ndarray]]:
-    """Metrics of a cached point from its stored forces (no solve); the solve time is the stored one."""
+def remeasure(point: Point, forces_n: np.ndarray, stored: dict[str, Any]) -> tuple[dict[str, float], dict[str, np.ndarray]]:
+    """Metrics of a cached point from its stored entry (forces, info; no solve); the solve
+    time is the stored one."""
     exact, measured = perturbed(point)
     metrics, arrays = measure_point(exact, measured, forces_n)
-    metrics["solve_time_s"] = stored.get("solve_time_s", float("nan"))
+    metrics.update(optimum_metrics(exact, measured, metrics, stored.get("info", {})))
+    metrics["solve_time_s"] = stored.get("metrics", {}).get("solve_time_s", float("nan"))
     return metrics, arrays
 
 
@@ -136,17 +183,19 @@ def solver_version(name: str | None) -> str:
 def measure_code() -> str:
     """Hash of every registered metric's code and of the code that measures a point: an
     entry measured with another hash is re-measured from its stored forces."""
-    h = hashlib.sha256(code_hash(measure_point).encode())
+    h = hashlib.sha256((code_hash(measure_point) + code_hash(optimum_metrics)).encode())
     for e in METRICS.entries():
         h.update(f"{e.name}:{e.code_hash}".encode())
     return h.hexdigest()
 
 
 def metrics_reported() -> list[str]:
-    """Every registered metric and the solve time."""
+    """Every registered metric, what the optimum says of them (optimum_metrics) and the solve time."""
     from ..inference.metrics import metric_names
 
-    return [*metric_names(), "solve_time_s"]
+    names = metric_names()
+    return [*names, "optimum_moved", *(f"spread_{m}" for m in names), *(f"exact_{m}" for m in EXACT_METRICS),
+            "solve_time_s"]
 
 
 def _fields() -> dict[str, Any]:
@@ -156,5 +205,5 @@ def _fields() -> dict[str, Any]:
 
 
 EVALUATORS.register("inference", evaluate_inference, table="inference", settings=canonical_inference_settings,
-                    key=key_parts, code=solve_point, measure_code=measure_code, remeasure=remeasure,
+                    key=key_parts, code=solve_and_examine, measure_code=measure_code, remeasure=remeasure,
                     fields=_fields(), metrics=metrics_reported)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 from dataclasses import asdict, dataclass
 from typing import Any
@@ -12,7 +13,9 @@ from ..data.dataset import Dataset
 from ..errors import UserError
 from .metrics import Evaluation, ForceErrors, force_errors, measure
 from ..mechanics.operators import stresses_from_forces
-from .problem import Cone, Objective, build_problem
+from .optimal_set import DEFAULT_SELECTION, OptimalSet, Selection
+from .optimal_set import examine as examine_optimum
+from .problem import Cone, Objective, Problem, build_problem
 from .solution import InferenceError, Solution
 from .attempts import solve_with_fallback
 
@@ -43,6 +46,7 @@ SETTING_RULES: dict[str, tuple[Any, str]] = {
     "solver_options": (lambda x: isinstance(x, tuple) and all(isinstance(kv, tuple) and len(kv) == 2
                                                             and isinstance(kv[0], str) for kv in x),
                        "a table of back-end keywords"),
+    "selection": (lambda x: x in ("least_norm", "solver"), "'least_norm' or 'solver'"),
 }
 
 
@@ -51,7 +55,10 @@ class InferenceSettings:
     """What to solve and how. ``lam`` None means the method's default (1; none for
     method 1). ``solver``: a back-end name ("auto": the structured interior point where it
     applies, else Clarabel; harness.inference.solvers.auto). ``tol``: solver tolerance (gap and feasibility). ``solver_options``:
-    extra back-end keywords as (name, value) pairs, e.g. (("linear_solver", "qdldl"),)."""
+    extra back-end keywords as (name, value) pairs, e.g. (("linear_solver", "qdldl"),).
+    ``selection``: the point reported where the optimum does not pin the forces
+    (harness.inference.optimal_set): "least_norm" (the smallest sum of squared forces on
+    the optimal set, the same whatever the back-end) or "solver" (the back-end's own)."""
 
     method: int = 3
     norm: int = 2
@@ -63,6 +70,7 @@ class InferenceSettings:
     tol: float = 1e-8
     max_iter: int | None = None
     solver_options: tuple[tuple[str, Any], ...] = ()
+    selection: Selection = DEFAULT_SELECTION
 
     def __post_init__(self) -> None:
         for name, (ok, rule) in SETTING_RULES.items():
@@ -81,7 +89,11 @@ class InferenceResult:
     """Inferred forces with the solve report and, when a ground truth is known, errors.
 
     ``evaluation``: the metrics' view of this result (harness.inference.metrics.Evaluation), None
-    when there is no ground truth; ``metrics``: every registered metric by name."""
+    when there is no ground truth; ``metrics``: every registered metric by name;
+    ``optimal_set``: whether the optimum pins the forces and, with a ground truth, whether
+    the true forces attain it (None when not examined); ``forces_n`` are the reported
+    forces (the settings' selection where the optimum does not pin them);
+    ``spread``: per metric, how far it moves to the other point of the optimal set."""
 
     settings: InferenceSettings
     solution: Solution
@@ -90,10 +102,14 @@ class InferenceResult:
     stress_pa: np.ndarray
     evaluation: Evaluation | None = None
     metrics: dict[str, float] | None = None
+    problem: Problem | None = None
+    optimal_set: OptimalSet | None = None
+    reported_forces_n: np.ndarray | None = None
+    spread: dict[str, float] | None = None
 
     @property
     def forces_n(self) -> np.ndarray:
-        return self.solution.forces_n
+        return self.solution.forces_n if self.reported_forces_n is None else self.reported_forces_n
 
     @property
     def force_errors(self) -> dict[str, ForceErrors] | None:
@@ -124,6 +140,10 @@ class InferenceResult:
             "n_equations": self.n_equations, "n_unknowns": self.n_unknowns,
             "settings": self.settings.to_dict(),
         }
+        if self.optimal_set is not None:
+            out.update(self.optimal_set.record())
+        if self.spread:
+            out["spread"] = self.spread
         if self.metrics is not None:
             out["metrics"] = self.metrics  # every registered metric, under its one name
             out.update({k: self.metrics[k] for k in ("f_e", "theta_e_deg", "zeroed_fraction")})
@@ -146,6 +166,7 @@ def infer(
     truth: Dataset | None = None,
     true_contacts: np.ndarray | None = None,
     require_optimal: bool = True,
+    examine: bool = True,
 ) -> InferenceResult:
     """Infer the contact forces of ``ds``.
 
@@ -153,7 +174,9 @@ def infer(
     itself when it carries forces; it must have the same contacts), averaged over
     ``true_contacts`` (mask, default: the non-virtual contacts); the others count as
     virtual. Ground-truth stresses are K_st f_GT / V of ``truth`` (spec section 6).
-    Raises InferenceError unless the solve is optimal (``require_optimal=False``
+    ``examine``: certify the solve against the truth and test whether the optimum pins the
+    forces (harness.inference.optimal_set; a solver point that the true forces beat is not
+    optimal). Raises InferenceError unless the solve is optimal (``require_optimal=False``
     returns the result with its status instead).
     """
     try:
@@ -168,20 +191,45 @@ def infer(
         raise UserError(f"{settings.solver}: {err}") from None
     log.info("inference: %s after %d iterations, %.3f s", solution.status, solution.iterations,
              solution.solve_seconds)
+    truth = truth if truth is not None else (ds if ds.force_n is not None else None)
+    if truth is not None and (truth.force_n is None or truth.n_contacts != ds.n_contacts):
+        raise UserError("the ground truth must carry forces for the same contacts")
+    verdict = None
+    reported, other = solution.forces_n, None
+    if examine:
+        verdict = examine_optimum(problem, solution.forces_n, solution.objective, solution.ok, tol=settings.tol,
+                                  true_forces_n=None if truth is None else truth.force_n,
+                                  centred=lambda: centred_problem(ds, problem))
+        if verdict.refuted:
+            solution = dataclasses.replace(solution, status="inaccurate", attempts=(*solution.attempts, verdict.refuted))
+        reported, other = verdict.reported(solution.forces_n, settings.selection)
     if require_optimal:
         solution.require_optimal()
-    stress = stresses_from_forces(ds, np.nan_to_num(solution.forces_n))
-    truth = truth if truth is not None else (ds if ds.force_n is not None else None)
-    ev = metrics = None
+    stress = stresses_from_forces(ds, np.nan_to_num(reported))
+    ev = metrics = spread = None
     if truth is not None:
-        if truth.force_n is None or truth.n_contacts != ds.n_contacts:
-            raise UserError("the ground truth must carry forces for the same contacts")
         virtual = ds.virtual_mask if true_contacts is None else ~np.asarray(true_contacts, bool)
         measured = ds.replace(force_n=truth.force_n, contact_virtual=virtual)
         exact = truth.replace(stress_pa=stresses_from_forces(truth, truth.force_n))
-        ev = Evaluation(exact, measured, solution.forces_n, stress)
+        ev = Evaluation(exact, measured, reported, stress)
         metrics = measure(ev)
-    return InferenceResult(settings, solution, problem.n_equations, problem.n_unknowns, stress, ev, metrics)
+        if other is not None:
+            alt = measure(Evaluation(exact, measured, other, stresses_from_forces(ds, np.nan_to_num(other))))
+            spread = metric_spread(metrics, alt)
+    return InferenceResult(settings, solution, problem.n_equations, problem.n_unknowns, stress, ev, metrics,
+                           problem, verdict, None if other is None else reported, spread)
+
+
+def centred_problem(ds: Dataset, problem: Problem) -> Problem:
+    """For the rank test: method 3's problem of ``ds`` (lever arms about the particle centres),
+    which has the same contacts and rows as methods 1 and 2 and their rank."""
+    return problem if problem.method == 3 else build_problem(ds, method=3)
+
+
+def metric_spread(metrics: dict[str, float], other: dict[str, float]) -> dict[str, float]:
+    """|metric - other| for every metric finite in both (NaN where one is not)."""
+    return {k: float(abs(v - other[k])) if np.isfinite(v) and np.isfinite(other.get(k, np.nan)) else float("nan")
+            for k, v in metrics.items() if k in other}
 
 
 __all__ = ["InferenceSettings", "InferenceResult", "InferenceError", "infer", "force_errors"]

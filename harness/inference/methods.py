@@ -44,6 +44,9 @@ class MethodResult:
     solve_seconds: float = math.nan
     iterations: int | None = None
     info: dict[str, Any] = field(default_factory=dict)
+    #: the Eq. 12 problem solved, for a method that solves one (not cached): lets the
+    #: evaluator certify the forces against the truth and test whether the optimum pins them
+    problem: Any = field(default=None, compare=False, repr=False)
 
 
 class MethodError(UserError, RuntimeError):
@@ -110,12 +113,12 @@ def _eq12(measured: Dataset, settings: dict[str, Any], **fixed: Any) -> MethodRe
         raise UserError(f"unknown setting(s) {', '.join(sorted(unknown))}; known: {', '.join(sorted(known - {'method'}))}")
     opts = dict(settings.get("solver_options") or {})
     s = InferenceSettings(**{**settings, **fixed, "solver_options": tuple(sorted(opts.items()))})
-    res = infer(measured, s, require_optimal=False)
+    res = infer(measured, s, require_optimal=False, examine=False)
     sol = res.solution
     info = {"solver": sol.solver, "solver_version": sol.solver_version, "formulation": sol.formulation,
             "objective": sol.objective, "native_status": sol.native_status}
     info.update(attempt=sol.attempt, attempts=list(sol.attempts), degenerate=bool(sol.degenerate))
-    return MethodResult(sol.forces_n, sol.status, sol.solve_seconds, sol.iterations, info)
+    return MethodResult(sol.forces_n, sol.status, sol.solve_seconds, sol.iterations, info, problem=res.problem)
 
 
 #: built-in name -> (what Eq. 12 settings it fixes, description)

@@ -32,13 +32,13 @@ from ..sweep.spec import Scenario
 log = logging.getLogger(__name__)
 
 DATASET_COLUMNS = ("dataset", "geometry", "pressure_pa", "youngs_modulus_pa", "n_particles", "size_ratio")
-NON_METRICS = {"replicate", "seed", "elapsed_s", "cached", "ok", "in_means"}
+NON_METRICS = {"replicate", "seed", "elapsed_s", "cached", "ok", "in_means", "identified", "certified"}
 #: solver statuses whose point enters means and fits ("ok": an evaluator without a solver)
 OPTIMAL = ("optimal", "ok")
 #: the columns of aggregate.csv that count a cell's points by kind (a point is not optimal,
 #: degenerate: optimal with every inferred force zero, or regular); see aggregate_frame
 CELL_COLUMNS = ("n_replicates", "n_points", "n_optimal", "n_not_optimal", "n_degenerate", "degenerate_fraction",
-                "not_optimal_fraction", "mixed_kinds", "excluded")
+                "not_optimal_fraction", "mixed_kinds", "n_not_identified", "identified", "certified", "excluded")
 #: the per-metric columns of aggregate.csv: {metric}_mean, {metric}_sd (ddof=1), {metric}_n
 _STAT_SUFFIX = {"mean": "mean", "std": "sd", "count": "n"}
 
@@ -53,6 +53,12 @@ def dataset_meta(path: str) -> dict[str, Any]:
             "pressure_pa": meta.get("loading", {}).get("pressure_pa"),
             "youngs_modulus_pa": meta.get("materials", {}).get("youngs_modulus_pa"),
             "n_particles": dem.get("n_particles"), "size_ratio": dem.get("size_ratio")}
+
+
+#: what the optimum says of a point (harness.inference.optimal_set): whether it pins the
+#: forces (identified, by "rank", "second_stage" or "assumed") and whether the true forces
+#: attain it (certified: the method's exact answer is known)
+OPTIMUM_COLUMNS = ("identified", "identified_by", "certified")
 
 
 def chain_text(chain) -> str:
@@ -72,7 +78,8 @@ def tidy_frame(scenario: Scenario, records: list[PointRecord]) -> pd.DataFrame:
                     "in_means": rec.ok and out.get("status") in OPTIMAL, "failure": out.get("error", ""),
                     "cached": rec.cached, "elapsed_s": out.get("elapsed_s", np.nan),
                     "solve_attempt": out.get("info", {}).get("attempt", ""),
-                    "degenerate": bool(out.get("info", {}).get("degenerate", False))})
+                    "degenerate": bool(out.get("info", {}).get("degenerate", False)),
+                    **{k: out.get("info", {}).get(k) for k in OPTIMUM_COLUMNS}})
         row.update(out.get("metrics", {}))
         rows.append(row)
     frame = pd.DataFrame(rows)
@@ -150,6 +157,7 @@ def aggregate_frame(tidy: pd.DataFrame, scenario: Scenario) -> pd.DataFrame:
     cells["mixed_kinds"] = (((cells["n_degenerate"] > 0) & (n_regular > 0))
                             | ((cells["n_not_optimal"] > 0) & (cells["n_optimal"] > 0)))
     left_degenerate = pd.Series(np.where(n_regular > 0, cells["n_degenerate"], 0), index=cells.index)
+    cells = cells.join(optimum_cells(t, groups))
     cells["excluded"] = [", ".join(x for x in (text, f"{k} of {n} f ≡ 0" if k else "") if x)
                          for text, k, n in zip(g_all["status"].agg(excluded_text), left_degenerate, cells["n_points"])]
     g = t[averaged].groupby(groups, sort=False, dropna=False)
@@ -167,6 +175,34 @@ def aggregate_frame(tidy: pd.DataFrame, scenario: Scenario) -> pd.DataFrame:
     first = g_all[extra].first().reset_index(drop=True)
     lead = list(CELL_COLUMNS)
     return pd.concat([agg[groups], first, agg[lead], agg.drop(columns=groups + lead)], axis=1)
+
+
+def optimum_cells(t: pd.DataFrame, groups: list[str]) -> pd.DataFrame:
+    """Per cell, what the optimum says (method.md section 7a): ``n_not_identified`` (optimal
+    points whose optimum does not pin the forces), ``identified`` (every optimal point was
+    tested and pinned; False when any was not; empty when none was tested) and
+    ``certified`` (the true forces attain the optimum at every point: the method's exact
+    answer is known, whatever the solves gave)."""
+    ident = t.get("identified", pd.Series(np.nan, index=t.index)).map(_tristate)
+    cert = t.get("certified", pd.Series(np.nan, index=t.index)).map(_tristate)
+    frame = pd.DataFrame({"_no": t["_optimal"] & (ident == 0.0), "_tested": t["_optimal"] & ident.notna(),
+                          "_cert": cert}, index=t.index).join(t[groups])
+    g = frame.groupby(groups, sort=False, dropna=False)
+    out = pd.DataFrame({"n_not_identified": g["_no"].sum().astype(int)})
+    tested = g["_tested"].sum()
+    out["identified"] = [False if no else (True if n else None) for no, n in zip(out["n_not_identified"], tested)]
+    lo, hi = g["_cert"].min(), g["_cert"].max()
+    out["certified"] = [True if a == 1.0 else (False if b >= 0.0 else None) for a, b in zip(lo, hi)]
+    return out
+
+
+def _tristate(v: Any) -> float:
+    """True/False (as read from JSON or a CSV) as 1.0/0.0, anything else NaN."""
+    if isinstance(v, (bool, np.bool_)):
+        return float(v)
+    if isinstance(v, str) and v in ("True", "False"):
+        return float(v == "True")
+    return np.nan
 
 
 def fmt(mean: float, sd: float | None = None) -> str:

@@ -79,8 +79,9 @@ def _curve(opts, tidy, agg, records):
             continue
         for name, g in _hue_groups(agg, opts.get("hue")):
             g = g.sort_values(x)
-            ax.errorbar(g[x].to_numpy(float) * xscale, g[f"{y}_mean"], yerr=g[f"{y}_sd"].fillna(0), marker="o",
-                        ms=3, capsize=2, label=name or None)
+            line = ax.errorbar(g[x].to_numpy(float) * xscale, g[f"{y}_mean"], yerr=g[f"{y}_sd"].fillna(0), marker="o",
+                               ms=3, capsize=2, label=name or None)
+            _mark_not_identified(ax, g, x, y, xscale, line.lines[0].get_color())
         ax.set_xlabel(opts.get("x_label", label(x)))
         ax.set_ylabel(label(y))
         if opts.get("logx") and agg[x].nunique() > 1:  # one x value (e.g. --set sweep.P=[0.1]): no log range
@@ -88,9 +89,27 @@ def _curve(opts, tidy, agg, records):
         if opts.get("logy") and (agg[f"{y}_mean"] > 0).any():
             ax.set_yscale("log")
         ax.grid(alpha=0.3)
-    if opts.get("hue"):
+    if opts.get("hue") or any(ax.get_legend_handles_labels()[1] for ax in axes):
         axes[0].legend(fontsize=7)
     return fig, {}
+
+
+def _mark_not_identified(ax, g: pd.DataFrame, x: str, y: str, xscale: float, colour) -> None:
+    """Cells whose optimum does not pin the forces: an open marker, and a band of the spread
+    of ``y`` between the two selections of the optimal set (harness.inference.optimal_set)."""
+    if "identified" not in g.columns:
+        return
+    loose = g[g["identified"].astype(str) == "False"]
+    if loose.empty:
+        return
+    xs, ys = loose[x].to_numpy(float) * xscale, loose[f"{y}_mean"].to_numpy(float)
+    ax.plot(xs, ys, "o", ms=7, mfc="white", mec=colour, zorder=3,
+            label="optimum does not pin the forces" if not ax.get_legend_handles_labels()[1].count(
+                "optimum does not pin the forces") else None)
+    spread = loose.get(f"spread_{y}_mean")
+    if spread is not None and np.isfinite(spread.to_numpy(float)).any():
+        s = np.nan_to_num(spread.to_numpy(float))
+        ax.fill_between(xs, ys - s, ys + s, color=colour, alpha=0.15, lw=0)
 
 
 def _arrays_by_hue(opts, tidy, records):

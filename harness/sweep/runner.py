@@ -205,7 +205,7 @@ def _remeasure(point: Point, entry: dict[str, Any], metrics_code: str, cache: Po
     if "forces" not in entry:
         return None
     remeasure = get_evaluator(point.evaluator).capabilities["remeasure"]
-    metrics, arrays = remeasure(point, decode_array(entry["forces"]), entry.get("metrics", {}))
+    metrics, arrays = remeasure(point, decode_array(entry["forces"]), entry)
     entry = {**entry, "metrics": metrics, "metrics_code": metrics_code,
              "arrays": {k: encode_array(v) for k, v in arrays.items()} if need_arrays else entry.get("arrays", {})}
     cache.put(key, entry)
