@@ -18,6 +18,7 @@ from .datafiles import small_dataset
 REPO = Path(__file__).resolve().parents[1]
 PLUGIN = REPO / "examples" / "plugin_method" / "harness_plugin_example" / "methods.py"
 LSQ = f"{PLUGIN}:unconstrained_lsq"
+LSQ_LABEL = "methods.py:unconstrained_lsq"  # a file method is labelled without its folders
 
 
 @pytest.fixture(scope="module")
@@ -56,11 +57,12 @@ def bench(tmp_path, suite, *args) -> tuple[int, dict]:
 def test_a_plugin_method_is_scored_against_method3(tmp_path, suite):
     code, card = bench(tmp_path, suite, "--method", "method3", "--method", LSQ)
     assert code == 0
-    m3, lsq = card["cells"]["method3"], card["cells"][LSQ]
+    m3, lsq = card["cells"]["method3"], card["cells"][LSQ_LABEL]
     assert m3["exact"]["f_e"] < 1e-6 and lsq["exact"]["f_e"] < 1e-6  # both exact on exact inputs
     # under stress noise the cones matter: the unconstrained inversion is far worse
     assert lsq["N"]["f_e"] > 1.5 * m3["N"]["f_e"] and lsq["N"]["theta_e_deg"] > 2 * m3["N"]["theta_e_deg"]
-    assert card["methods"][LSQ]["origin"].startswith("file ")
+    assert card["methods"][LSQ_LABEL]["origin"].startswith("file ")
+    assert card["methods"][LSQ_LABEL]["name"] == LSQ
     assert {"heatmap.png", "error_vs_time.png", "scorecard.md", "scorecard.csv"} <= {
         p.name for p in (tmp_path / "out").iterdir()}
 
@@ -87,7 +89,7 @@ def test_a_broken_plugin_is_named_and_the_suite_goes_on(tmp_path, suite, capsys)
         """))
     code, card = bench(tmp_path, suite, "--method", f"{bad}:wrong_shape")
     assert code == 0
-    cell = card["cells"][f"{bad}:wrong_shape"]["N"]
+    cell = card["cells"]["bad.py:wrong_shape"]["N"]
     assert cell["failed"] == cell["n_points"] == 3
     assert "returned forces of shape (3, 3)" in " ".join(cell["failures"])
     assert card["cells"]["method3"]["N"]["failed"] == 0  # the other method's points ran

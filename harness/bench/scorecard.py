@@ -218,13 +218,32 @@ def figures(card: dict[str, Any], out_dir: Path) -> list[str]:
         ax.scatter(t["time_ratio_to_reference"], t["f_e"], label=m)
     ax.set_xlabel(f"median solve time / {card['reference']}'s (same run)")
     ax.set_ylabel(r"$f_e$ (mean over the suite)")
-    ax.set_xscale("log")
+    _log_ticks(ax, [t["time_ratio_to_reference"] for t in card["totals"].values()])
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7)
     fig.tight_layout()
     fig.savefig(out_dir / "error_vs_time.png", dpi=130)
     plt.close(fig)
     return ["heatmap.png", "error_vs_time.png"]
+
+
+def _log_ticks(ax, ratios: list[float]) -> None:
+    """A log x-axis around ``ratios`` (and 1, the reference) with plain labels (0.6 0.7 ... in
+    half a decade, 0.2 0.5 1 2 in two, powers of ten beyond) that do not overlap, no minor labels."""
+    from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
+
+    good = [r for r in ratios if np.isfinite(r) and r > 0] + [1.0]
+    lo, hi = min(good) / 1.5, max(good) * 1.5
+    decades = np.log10(hi / lo)  # the denser the labels, the narrower the range they fit in
+    subs = next(s for span, s in ((0.7, tuple(range(1, 10))), (1.2, (1, 2, 3, 5)), (2.5, (1, 2, 5)),
+                                  (np.inf, (1,))) if decades <= span)
+    ticks = np.array([v * 10.0**k for k in range(int(np.floor(np.log10(lo))) - 1, int(np.ceil(np.log10(hi))) + 1)
+                      for v in subs])
+    ax.set_xscale("log")
+    ax.set_xlim(ticks[ticks <= lo].max(), ticks[ticks >= hi].min())  # both ends labelled
+    ax.xaxis.set_major_locator(LogLocator(base=10, subs=[float(v) for v in subs], numticks=12 if len(subs) > 1 else 6))
+    ax.xaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
+    ax.xaxis.set_minor_formatter(NullFormatter())
 
 
 def load_scorecard(path: Path) -> dict[str, Any]:

@@ -58,7 +58,16 @@ def parse_method(text: str) -> MethodSpec:
             settings[key.strip()] = json.loads(value.strip())
         except ValueError:
             settings[key.strip()] = value.strip()
-    return MethodSpec(text.strip(), m.group("name"), settings)
+    return MethodSpec(_short_label(text.strip(), m.group("name")), m.group("name"), settings)
+
+
+def _short_label(text: str, name: str) -> str:
+    """The label of a method in scorecards: as given, but a file plugin without its folders
+    ('/home/me/nnls.py:nnls' -> 'nnls.py:nnls')."""
+    target, colon, _ = name.rpartition(":")
+    if not colon or not target.endswith(".py"):
+        return text
+    return text.replace(target, Path(target).name, 1)
 
 
 @dataclass(frozen=True)

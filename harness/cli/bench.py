@@ -63,10 +63,27 @@ def _methods(args) -> int:
         for r in (r for r in rows if r["kind"] == kind):
             state = "" if r["imports"] else f"  DOES NOT IMPORT: {r['error']}"
             print(f"  {r['name']:<24} {r['origin']:<28} {r['version']:<12} {r['description'][:70]}{state}")
+            if details := _parameters_text(r):
+                print(f"  {'':<24} {details}")
     return 0
 
 
+def _parameters_text(row: dict) -> str:
+    """The declared parameters of a perturbation (with bounds, * = required, whether it draws
+    random numbers) or the unit and direction of a metric, as one line; '' for the others."""
+    if row["kind"] == "perturbation" and "params" in row:
+        bounds = row.get("bounds") or {}
+        parts = [p + ("*" if p in row.get("required", ()) else "")
+                 + (f" in [{bounds[p][0]:g}, {bounds[p][1]:g}]" if p in bounds else "") for p in row["params"]]
+        return (f"parameters: {', '.join(parts) or 'none'}{', **any' if row.get('accepts_any') else ''}"
+                f" ({'draws random numbers' if row.get('draws') else 'deterministic'}; * required)")
+    if row["kind"] == "metric" and "unit" in row:
+        return f"unit {row['unit']}, better: {row.get('direction', 'lower')}"
+    return ""
+
+
 def _bench(args) -> int:
+    from ..errors import UserError
     from ..files import atomic_folder
     from ..provenance import provenance
     from ..registry import METHODS
@@ -82,6 +99,11 @@ def _bench(args) -> int:
         methods.append(parse_method(suite.reference))  # speed is a ratio to it, in the same run
     for m in methods:
         METHODS.get(m.name)  # an unknown or broken method is named before anything runs
+    labels = [m.label for m in methods]
+    if len(set(labels)) < len(labels):
+        twice = sorted({x for x in labels if labels.count(x) > 1})
+        raise UserError(f"--method: two methods are labelled {', '.join(twice)} (same file name in two folders, "
+                        "or the same method twice); rename a file or give different settings")
     scenario = suite_scenario(suite, methods)
     pts = points(scenario)
     cache = PointCache(None if args.no_cache else cache_dir(args.cache_dir))

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 from pathlib import Path
 
 from ..dem.config import GEOMETRIES, DemConfig
@@ -37,6 +38,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     run.add_argument("--save", type=Path, nargs="*", metavar="DIR",
                      help="also copy each stage's dataset to these folders (one per pressure)")
     run.add_argument("--json", action="store_true", help="print a JSON summary")
+    run.add_argument("--no-progress", action="store_true",
+                     help="no progress bar (none either when stderr is not a terminal, e.g. a log file)")
     run.set_defaults(func=_run)
     from ..analysis.dem_protocols import PROTOCOL_NAMES
 
@@ -80,7 +83,8 @@ def _run(args: argparse.Namespace) -> int:
 
     cfg = config_from_args(args)
     result = run_dem(cfg, cache_dir=args.cache or DEFAULT_CACHE, n_procs=args.n_procs,
-                     timeout_s=args.timeout, max_attempts=args.attempts, progress=not args.json)
+                     timeout_s=args.timeout, max_attempts=args.attempts,
+                     progress=not (args.json or args.no_progress) and sys.stderr.isatty())
     if args.save:
         if len(args.save) != len(result.datasets):
             raise UserError(f"--save got {len(args.save)} folders for {len(result.datasets)} stages")
@@ -112,7 +116,6 @@ def _run(args: argparse.Namespace) -> int:
 
 def _protocols(args: argparse.Namespace) -> int:
     import shlex
-    import sys
 
     from .dataset import SHIPPED
     from ..analysis.dem_protocols import collect, run_study, write_report
