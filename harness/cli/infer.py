@@ -95,6 +95,11 @@ def run(args: argparse.Namespace) -> int:
     if summary["underdetermined"]:
         print(f"harness infer: warning: {summary['n_unknowns']} unknowns > {summary['n_equations']} equations: "
               "even exact stresses do not pin these forces (many force sets fit equally well)", file=sys.stderr)
+    if summary.get("identified") is False:
+        spread = (summary.get("spread") or {}).get("f_e")
+        print(f"harness infer: warning: the optimum does not pin the forces (the {result.settings.selection} point of "
+              f"the optimal set is reported" + (f"; f_e moves by {spread:.3g} to the other one)" if spread is not None
+                                                else ")"), file=sys.stderr)
     if args.out is not None:
         forces_table(ds, result.forces_n).to_csv(out, index=False)
         summary["forces_csv"] = str(args.out.resolve())
@@ -112,7 +117,8 @@ def run(args: argparse.Namespace) -> int:
         json.dump(jsonable(summary), sys.stdout, indent=2)
         print()
     else:
-        keys = ("status", "f_e", "theta_e_deg", "zeroed_fraction", "solve_seconds", "n_equations", "n_unknowns")
+        keys = ("status", "f_e", "theta_e_deg", "zeroed_fraction", "identified", "identified_by", "certified",
+                "solve_seconds", "n_equations", "n_unknowns")
         for k in keys:
             if k in summary:
                 print(f"{k}: {summary[k]}")

@@ -101,7 +101,7 @@ def degenerate(tidy: pd.DataFrame) -> pd.Series:
 def metric_columns(tidy: pd.DataFrame, scenario: Scenario) -> list[str]:
     """Numeric metric columns (everything numeric that is not a parameter)."""
     params = set(scenario.axes) | set(DATASET_COLUMNS) | NON_METRICS
-    return [c for c in tidy.columns if c not in params and not c.startswith("inference_")
+    return [c for c in tidy.columns if c not in params and not c.startswith(("inference_", "exact_"))
             and pd.api.types.is_numeric_dtype(tidy[c]) and not pd.api.types.is_bool_dtype(tidy[c])]
 
 
@@ -180,9 +180,10 @@ def aggregate_frame(tidy: pd.DataFrame, scenario: Scenario) -> pd.DataFrame:
 def optimum_cells(t: pd.DataFrame, groups: list[str]) -> pd.DataFrame:
     """Per cell, what the optimum says (method.md section 7a): ``n_not_identified`` (optimal
     points whose optimum does not pin the forces), ``identified`` (every optimal point was
-    tested and pinned; False when any was not; empty when none was tested) and
+    tested and pinned; False when any was not; empty when none was tested),
     ``certified`` (the true forces attain the optimum at every point: the method's exact
-    answer is known, whatever the solves gave)."""
+    answer is known, whatever the solves gave), and ``exact_<metric>`` with ``n_exact``: the
+    mean of the exact answer's metrics over the points that have one, optimal or not."""
     ident = t.get("identified", pd.Series(np.nan, index=t.index)).map(_tristate)
     cert = t.get("certified", pd.Series(np.nan, index=t.index)).map(_tristate)
     frame = pd.DataFrame({"_no": t["_optimal"] & (ident == 0.0), "_tested": t["_optimal"] & ident.notna(),
@@ -193,6 +194,12 @@ def optimum_cells(t: pd.DataFrame, groups: list[str]) -> pd.DataFrame:
     out["identified"] = [False if no else (True if n else None) for no, n in zip(out["n_not_identified"], tested)]
     lo, hi = g["_cert"].min(), g["_cert"].max()
     out["certified"] = [True if a == 1.0 else (False if b >= 0.0 else None) for a, b in zip(lo, hi)]
+    # the method's exact answer does not depend on a solve: every point with one counts
+    exact = [c for c in t.columns if c.startswith("exact_")]
+    if exact:
+        known = t[[*groups, *exact]].groupby(groups, sort=False, dropna=False)
+        out = out.join(known[exact].mean())
+        out["n_exact"] = known[exact[0]].count().astype(int)
     return out
 
 
