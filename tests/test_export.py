@@ -203,3 +203,41 @@ def test_force_network_pictures(tmp_path):
     assert written["git_commit"] and written["versions"]["numpy"] == np.__version__
     section = "\n".join(force_networks_section(tmp_path))
     assert f"(force_networks/{DATASET}.png)" in section and "seed 3" in section
+
+
+def test_scenario_point_export(tmp_path, capsys):
+    from harness.evaluators.inference import perturbed
+    from harness.paths import DEFAULT_SCENARIOS
+    from harness.sweep.spec import expand, load_scenario
+
+    from harness.cli.scenarios import select_point
+
+    case = "method=method 1, unit (um), error=V, replicate=1"  # virtual contacts, lengths in um
+    argv = ["run", "table07", "--export-point", case, "--export", str(tmp_path / "x"),
+            "--cache-dir", str(tmp_path / "cache")]
+    assert main(argv) == 0
+    assert "(computed, optimal)" in capsys.readouterr().out
+    assert main(argv) == 0
+    assert "(from the cache, optimal)" in capsys.readouterr().out
+    point = select_point(expand(load_scenario(DEFAULT_SCENARIOS / "table07.toml")), case, "table07")
+    assert point.replicate == 1 and point.labels["error"] == "V: n_r = 1"
+    exact, measured = perturbed(point)
+    con = read_vtu(tmp_path / "x" / "contacts.vtu")
+    cd = con["CellData"]
+    assert con["n_cells"] == measured.n_contacts > exact.n_contacts
+    np.testing.assert_array_equal(cd["virtual"], measured.virtual_mask)
+    np.testing.assert_array_equal(cd["force_true_n"][measured.virtual_mask], 0)
+    np.testing.assert_allclose(con["points"][:exact.n_particles], exact.centre_m, rtol=1e-12)  # back in metres
+    parts = read_vtu(tmp_path / "x" / "particles.vtu")["PointData"]
+    np.testing.assert_allclose(parts["radius"], exact.radius_m, rtol=1e-12)
+    np.testing.assert_allclose(parts["stress_true_pa"], exact.stress_pa, rtol=1e-9, atol=1e-6)
+    np.testing.assert_allclose(parts["stress_measured_pa"], exact.stress_pa, rtol=1e-9, atol=1e-6)  # no noise in V
+    assert np.isnan(cd["angle_error_deg"][measured.virtual_mask]).all()
+
+
+def test_export_point_names_the_axes(capsys):
+    assert main(["run", "table07", "--export-point", "error=N"]) == 2
+    err = capsys.readouterr().err
+    assert "14 points match (give method)" in err and "error = no error | N: stress noise" in err
+    assert main(["run", "table07", "--export-point", "metod=method 1"]) == 2
+    assert "give axis=value pairs" in capsys.readouterr().err

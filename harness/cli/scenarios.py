@@ -47,6 +47,12 @@ def register(sub: argparse._SubParsersAction) -> None:
                          "cache, compute the others in parallel, and write results/<scenario>/.")
     run.add_argument("scenarios", nargs="*", help="scenario names (scenarios/<name>.toml) or paths")
     run.add_argument("--all", action="store_true", help="every scenario in --scenarios-dir")
+    run.add_argument("--export-point", metavar="CASE",
+                     help="run (or take from the cache) only the point of one scenario given by its labels, e.g. "
+                          "'error=N, dataset_name=uniaxial_E1GPa_P0.1MPa, replicate=0' (replicate 0 unless given), "
+                          "and write its force network for ParaView and OVITO into --export")
+    run.add_argument("--export", type=Path, metavar="DIR", default=None,
+                     help="folder of --export-point (default: export/<scenario>)")
     _common(run)
     _run_options(run)
     run.set_defaults(func=_run)
@@ -175,6 +181,8 @@ def execute_run(scenarios: list[Scenario], results_dir: Path, args, *, cache_fol
 
 def _run(args) -> int:
     scenarios = with_overrides(resolve_scenarios(args.scenarios, args.all, args.scenarios_dir), args)
+    if args.export_point is not None:
+        return _export_point(scenarios, args)
     if args.overrides and not (args.results_dir or os.environ.get("HARNESS_RESULTS_DIR")):
         raise UserError("--set changes the settings: pass --results-dir DIR so that results/ keeps the results "
                         "of the scenario files as written")
@@ -183,6 +191,74 @@ def _run(args) -> int:
     if args.all:
         _write_run_all(results_dir, regen, args)
     return code
+
+
+def _export_point(scenarios: list[Scenario], args) -> int:
+    """harness run NAME --export-point CASE: one point, its force network into --export."""
+    from ..report.export import export_point
+    from ..sweep.point_result import decode_array
+    from ..sweep.runner import run_points
+    from ..sweep.spec import expand
+
+    if len(scenarios) != 1:
+        raise UserError(f"--export-point: name one scenario, not {len(scenarios)}")
+    scenario = scenarios[0]
+    if scenario.kind != "sweep" or scenario.evaluator != "inference":
+        raise UserError(f"--export-point: {scenario.name} has no inferred forces to export "
+                        f"(evaluator {scenario.evaluator!r})")
+    point = select_point(expand(scenario), args.export_point, scenario.name)
+    cache = PointCache(None if args.no_cache else cache_dir(args.cache_dir))
+    (record,) = run_points([point], cache, executor="serial").records
+    if not record.ok or "forces" not in record.outcome:
+        raise UserError(f"--export-point: {point.describe()} failed: {record.outcome.get('error')}")
+    out = args.export or Path("export") / scenario.name
+    paths = export_point(out, point, decode_array(record.outcome["forces"]))
+    print(f"{point.describe()} ({'from the cache' if record.cached else 'computed'}, {record.outcome['status']}):"
+          f" wrote {', '.join(p.name for p in paths.values())} to {out}")
+    return 0
+
+
+def select_point(points: list, case: str, name: str):
+    """The one point whose labels match ``case``: 'axis=value, axis=value' (a value may be the
+    label's start up to a ':' or ',', e.g. error=N for 'N: stress noise'; replicate=N, default 0)."""
+    import re
+
+    axes = {k: list(dict.fromkeys(str(p.labels[k]) for p in points)) for k in (points[0].labels if points else {})}
+    listing = "; ".join(f"{k} = {' | '.join(v)}" for k, v in axes.items())
+    keys = "|".join(re.escape(k) for k in [*axes, "replicate"])
+    wanted = {}
+    for part in re.split(rf"[,;]\s*(?=(?:{keys})\s*=)", case.strip()):
+        key, eq, value = part.partition("=")
+        if not eq or key.strip() not in [*axes, "replicate"]:
+            raise UserError(f"--export-point {case!r}: give axis=value pairs separated by commas; {name}'s axes: "
+                            f"{listing}")
+        wanted[key.strip()] = value.strip()
+    replicate = wanted.pop("replicate", "0")
+
+    def label_of(axis: str, text: str) -> str:
+        exact = [v for v in axes[axis] if v == text or _same_number(v, text)]
+        start = [v for v in axes[axis] if v.startswith(text) and v[len(text):len(text) + 1] in (":", ",", " ")]
+        found = exact or start
+        if len(found) != 1:
+            raise UserError(f"--export-point: {axis} = {text!r} is {'ambiguous' if found else 'not a label'} in "
+                            f"{name}; {axis} = {' | '.join(axes[axis])}")
+        return found[0]
+
+    chosen = {k: label_of(k, v) for k, v in wanted.items()}
+    hits = [p for p in points if str(p.replicate) == replicate and all(str(p.labels[k]) == v for k, v in chosen.items())]
+    if len(hits) != 1:
+        open_axes = [k for k in axes if k not in chosen and len(axes[k]) > 1]
+        why = "no point matches" if not hits else f"{len(hits)} points match (give {', '.join(open_axes)})"
+        raise UserError(f"--export-point {case!r}: {why} in {name}; axes: {listing}; replicates 0.."
+                        f"{max(p.replicate for p in points)}")
+    return hits[0]
+
+
+def _same_number(label: str, text: str) -> bool:
+    try:
+        return float(label) == float(text)
+    except ValueError:
+        return False
 
 
 def _write_run_all(results_dir: Path, regen, args) -> None:

@@ -120,6 +120,20 @@ def export_evaluation(folder: str | Path, ev: Evaluation, *, length_unit_m: floa
                           length_unit_m=length_unit_m)
 
 
+def export_point(folder: str | Path, point, forces_n: np.ndarray) -> dict[str, Path]:
+    """export_network of one scenario point (harness.sweep.model.Point, evaluator "inference")
+    and its inferred forces (N): its perturbed dataset, true forces and exact stresses;
+    lengths in metres even when the point's chain changed the length unit."""
+    from ..evaluators.inference import perturbed
+    from ..mechanics.operators import stresses_from_forces
+
+    exact, measured = perturbed(point)
+    unit = float(measured.meta.get("length_unit_m", 1.0))
+    stress = stresses_from_forces(measured, np.nan_to_num(forces_n)) / unit**2
+    measured = measured.replace(stress_pa=measured.stress_pa / unit**2)  # back in Pa, like the others
+    return export_evaluation(folder, Evaluation(exact, measured, forces_n, stress), length_unit_m=1.0 / unit)
+
+
 def _columns(fields: dict[str, np.ndarray], tags: dict[int, tuple[str, ...]]) -> tuple[list[str], list[np.ndarray]]:
     """Flatten fields to dump columns: a (n, k) field becomes k columns name_tag."""
     names, cols = [], []
