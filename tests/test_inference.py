@@ -211,3 +211,21 @@ def test_real_packing_invariance_with_perturbation_steps(small_liggghts, transfo
     assert rel(moved.forces_n, base.forces_n) < 1e-4
     assert abs(moved.force_errors["all"].f_e - base.force_errors["all"].f_e) \
         <= 1e-4 * base.force_errors["all"].f_e
+
+
+def test_settings_are_parsed_once_with_the_default_lambda_filled_in():
+    """A table becomes one InferenceSettings (lam: the method's default, as a float); the
+    default evaluator hands that object to the built-in method, which uses it as is."""
+    from harness.evaluators.inference import canonical_inference_settings, parse_settings
+    from harness.inference.problem import DEFAULT_LAMBDA
+
+    assert InferenceSettings().lam == DEFAULT_LAMBDA[3] and InferenceSettings(method=1).lam is None
+    assert InferenceSettings(method=2, lam=10).lam == 10.0 and isinstance(InferenceSettings(lam=2).lam, float)
+    name, s = parse_settings({"method": "squared", "tol": 1e-6, "solver_options": {"b": 1, "a": 2}})
+    assert name == "squared" and s == InferenceSettings(objective="squared", tol=1e-6, solver_options=(("a", 2), ("b", 1)))
+    assert canonical_inference_settings({"method": 2})["lam"] == DEFAULT_LAMBDA[2]
+    with pytest.raises(UserError, match=r"unknown setting\(s\) toll \(did you mean 'tol'\?\); known: method"):
+        InferenceSettings.from_dict({"toll": 1e-4})
+    with pytest.raises(UserError, match="fixed by this method"):
+        from harness.registry import METHODS
+        METHODS.get("method1").obj(lattice_packing(), InferenceSettings(method=3))

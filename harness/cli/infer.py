@@ -15,7 +15,6 @@ from ..data.dataset import Dataset
 from ..errors import UserError
 from ..data.sign_convention import SignConventionError, vanishing_forces_problem
 from ..inference.api import InferenceSettings, infer
-from ..inference.problem import DEFAULT_LAMBDA
 from ..files import jsonable
 from .flags import real, whole
 
@@ -81,8 +80,7 @@ def run(args: argparse.Namespace) -> int:
         ds = add_stress_noise(ds, args.stress_noise, np.random.default_rng(args.seed))
     if args.lam is not None and args.method == 1:
         raise UserError("--lambda weighs the equilibrium term of methods 2 and 3; method 1 has none")
-    lam = DEFAULT_LAMBDA[args.method] if args.lam is None and args.method in (2, 3) else args.lam
-    settings = InferenceSettings(method=args.method, norm=args.norm, lam=lam,
+    settings = InferenceSettings(method=args.method, norm=args.norm, lam=args.lam,
                                  objective=args.objective, cone=args.cone, facets=args.facets,
                                  solver=args.solver, tol=args.tol)
     result = infer(ds, settings, require_optimal=False)

@@ -20,9 +20,8 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from ..data.dataset import Dataset
-from ..errors import UserError
-from ..inference.api import centred_problem
-from ..inference.methods import BUILTIN_EQ12, MethodResult, measured_inputs, method_name, run_method
+from ..inference.api import InferenceSettings, centred_problem
+from ..inference.methods import MethodResult, measured_inputs, method_name, run_method
 from ..inference.metrics import Evaluation, measure
 from ..inference.optimal_set import OptimalSet, examine
 from ..mechanics.operators import stresses_from_forces
@@ -37,44 +36,24 @@ if TYPE_CHECKING:
 log = logging.getLogger(__name__)
 
 
-def canonical_inference_settings(settings: dict[str, Any]) -> dict[str, Any]:
+def parse_settings(table: dict[str, Any]) -> tuple[str, InferenceSettings | dict[str, Any]]:
+    """(method name, its settings) from a point's [inference] table, parsed once: for a
+    built-in Eq. 12 method (registered with ``eq12``) an InferenceSettings with what the
+    method fixes merged in and every default filled in; an outside method's own settings
+    as given, sorted (unknown method names fail here, before any point runs)."""
+    name, own = method_name(table)
+    fixed = METHODS.get(name).capabilities.get("eq12")
+    if fixed is None:
+        return name, dict(sorted(own.items()))
+    return name, InferenceSettings.from_dict({**own, **fixed})
+
+
+def canonical_inference_settings(table: dict[str, Any]) -> dict[str, Any]:
     """The settings in canonical form, for the cache key: ``method_name`` plus, for the
-    built-in Eq. 12 methods, every InferenceSettings field with its default filled in
-    (lam: 1 for methods 2/3); an outside method's own settings as given, sorted."""
-    from ..inference import InferenceSettings
-    from ..inference.problem import DEFAULT_LAMBDA
-
-    name, own = method_name(settings)
-    if name not in BUILTIN_EQ12:
-        METHODS.get(name)  # unknown names fail here, before any point runs
-        return {"method_name": name, **dict(sorted(own.items()))}
-    fixed = BUILTIN_EQ12[name][0]
-    known = [f.name for f in dataclasses.fields(InferenceSettings)]
-    unknown = sorted(set(own) - set(known))
-    if unknown:
-        raise UserError(f"unknown setting(s) {', '.join(unknown)} for method {name!r}; known: {', '.join(known)}")
-    merged = {**own, **fixed}
-    try:
-        full = InferenceSettings(**{k: (tuple(sorted(v.items())) if k == "solver_options" else v)
-                                    for k, v in merged.items()})
-    except TypeError as err:
-        known = [f.name for f in dataclasses.fields(InferenceSettings)]
-        raise UserError(f"inference settings {settings}: {err}; known: {', '.join(known)}") from None
-    if full.lam is None and full.method in (2, 3):
-        full = dataclasses.replace(full, lam=DEFAULT_LAMBDA[full.method])
-    if full.lam is not None:
-        full = dataclasses.replace(full, lam=float(full.lam))
-    return {"method_name": name, **dict(sorted(full.to_dict().items()))}
-
-
-def method_settings(canonical: dict[str, Any]) -> tuple[str, dict[str, Any]]:
-    """(method name, the settings it is called with) from the canonical form."""
-    settings = {k: v for k, v in canonical.items() if k != "method_name"}
-    name = canonical["method_name"]
-    if name in BUILTIN_EQ12:
-        for k in BUILTIN_EQ12[name][0]:
-            settings.pop(k, None)
-    return name, settings
+    built-in Eq. 12 methods, every InferenceSettings field with its default filled in."""
+    name, settings = parse_settings(table)
+    full = settings.to_dict() if isinstance(settings, InferenceSettings) else settings
+    return {"method_name": name, **dict(sorted(full.items()))}
 
 
 def perturbed(point: Point) -> tuple[Dataset, Dataset]:
@@ -86,7 +65,7 @@ def perturbed(point: Point) -> tuple[Dataset, Dataset]:
 def solve_point(point: Point) -> tuple[Dataset, Dataset, MethodResult]:
     """Perturb and run the point's method (status kept even when not optimal)."""
     exact, measured = perturbed(point)
-    name, settings = method_settings(canonical_inference_settings(point.settings))
+    name, settings = parse_settings(point.settings)
     return exact, measured, run_method(METHODS.get(name), measured, settings)
 
 
@@ -199,8 +178,6 @@ def metrics_reported() -> list[str]:
 
 
 def _fields() -> dict[str, Any]:
-    from ..inference import InferenceSettings
-
     return {f.name: f.default for f in dataclasses.fields(InferenceSettings)}
 
 

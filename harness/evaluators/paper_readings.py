@@ -100,10 +100,7 @@ def evaluate_reading(point: Point) -> PointResult:
     reading = inference.pop("reading", "spec")
     if reading not in READINGS:
         raise UserError(f"unknown reading {reading!r}; known: {', '.join(READINGS)}")
-    try:
-        settings = InferenceSettings(**inference)
-    except TypeError as err:
-        raise UserError(f"inference settings {inference}: {err}") from None
+    settings = InferenceSettings.from_dict(inference)
     exact = load_dataset(point.dataset)
     chain = list(point.chain)
     if reading == "V_before_C":

@@ -4,18 +4,20 @@ from __future__ import annotations
 
 import dataclasses
 import logging
+from collections.abc import Mapping
 from dataclasses import asdict, dataclass
 from typing import Any
 
 import numpy as np
 
 from ..data.dataset import Dataset
+from ..data.table_checks import did_you_mean
 from ..errors import UserError
 from .metrics import Evaluation, ForceErrors, force_errors, measure
 from ..mechanics.operators import stresses_from_forces
 from .optimal_set import DEFAULT_SELECTION, OptimalSet, Selection
 from .optimal_set import examine as examine_optimum
-from .problem import Cone, Objective, Problem, build_problem
+from .problem import DEFAULT_LAMBDA, Cone, Objective, Problem, build_problem
 from .solution import InferenceError, Solution
 from .attempts import solve_with_fallback
 
@@ -52,8 +54,8 @@ SETTING_RULES: dict[str, tuple[Any, str]] = {
 
 @dataclass(frozen=True)
 class InferenceSettings:
-    """What to solve and how. ``lam`` None means the method's default (1; none for
-    method 1). ``solver``: a back-end name ("auto": the structured interior point where it
+    """What to solve and how. ``lam`` left out is the method's default (DEFAULT_LAMBDA: 1;
+    none for method 1), filled in when the settings are made. ``solver``: a back-end name ("auto": the structured interior point where it
     applies, else Clarabel; harness.inference.solvers.auto). ``tol``: solver tolerance (gap and feasibility). ``solver_options``:
     extra back-end keywords as (name, value) pairs, e.g. (("linear_solver", "qdldl"),).
     ``selection``: the point reported where the optimum does not pin the forces
@@ -77,6 +79,23 @@ class InferenceSettings:
             value = getattr(self, name)
             if not ok(value):
                 raise UserError(f"{name} = {value!r}: must be {rule}")
+        lam = DEFAULT_LAMBDA[self.method] if self.lam is None else self.lam
+        object.__setattr__(self, "lam", None if lam is None else float(lam))
+
+    @classmethod
+    def from_dict(cls, table: Mapping[str, Any]) -> InferenceSettings:
+        """The settings of a table (a scenario's [inference], a suite's method settings,
+        measured.toml): an unknown key is an error naming the known ones; ``solver_options``
+        a table of back-end keywords."""
+        known = [f.name for f in dataclasses.fields(cls)]
+        unknown = sorted(set(table) - set(known))
+        if unknown:
+            hint = did_you_mean(unknown[0], known) if len(unknown) == 1 else ""
+            raise UserError(f"unknown setting(s) {', '.join(unknown)}{hint}; known: {', '.join(known)}")
+        kw = dict(table)
+        if isinstance(kw.get("solver_options"), Mapping):
+            kw["solver_options"] = tuple(sorted(kw["solver_options"].items()))
+        return cls(**kw)
 
     def to_dict(self) -> dict[str, Any]:
         d = asdict(self)

@@ -5,7 +5,9 @@ A method is a callable ``method(measured, settings) -> MethodResult``:
 - ``measured``: the perturbed Dataset of one point *without* its true forces and without
   the flag saying which contacts are virtual (exactly what an experiment gives);
 - ``settings``: a dict of the method's own options (from the scenario's ``[inference]``
-  table or a suite file), without the key ``method``;
+  table or a suite file), without the key ``method``; a built-in Eq. 12 method (registered
+  with ``eq12=``, the settings it fixes) also takes them parsed, as an InferenceSettings
+  (what the default evaluator passes);
 - it returns a MethodResult: forces per contact (N_c, 3) in N (on p by q, spec section 2)
   and a status from ``harness.inference.STATUSES``, plus timings and iterations if known.
 
@@ -21,13 +23,16 @@ import dataclasses
 import math
 import time
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from ..data.dataset import Dataset
 from ..errors import UserError
 from ..registry import METHODS, Entry
+
+if TYPE_CHECKING:
+    from .api import InferenceSettings
 
 STATUSES = ("optimal", "inaccurate", "infeasible", "unbounded", "max_iter", "time_limit",
             "numerical_error", "failed")
@@ -58,12 +63,12 @@ def measured_inputs(ds: Dataset) -> Dataset:
     return ds.replace(force_n=None, contact_virtual=None)
 
 
-def run_method(entry: Entry, measured: Dataset, settings: dict[str, Any]) -> MethodResult:
+def run_method(entry: Entry, measured: Dataset, settings: dict[str, Any] | InferenceSettings) -> MethodResult:
     """Call a registered method on the measured inputs and check what it returns."""
     who = f"method {entry.name!r} ({entry.origin})"
     t0 = time.perf_counter()
     try:
-        res = entry.obj(measured_inputs(measured), dict(settings))
+        res = entry.obj(measured_inputs(measured), dict(settings) if isinstance(settings, dict) else settings)
     except UserError as err:
         raise MethodError(f"{who}: {err}") from None
     except Exception as err:  # noqa: BLE001 -- the plugin's failure, named
@@ -101,18 +106,14 @@ def method_name(inference: dict[str, Any]) -> tuple[str, dict[str, Any]]:
 
 # ---- the built-ins: Eq. 12 through a solver back-end ----------------------------------
 
-def _eq12(measured: Dataset, settings: dict[str, Any], **fixed: Any) -> MethodResult:
+def _eq12(measured: Dataset, settings: dict[str, Any] | InferenceSettings, **fixed: Any) -> MethodResult:
     from .api import InferenceSettings, infer
 
-    known = {f.name for f in dataclasses.fields(InferenceSettings)}
-    clash = {k for k in fixed if k in settings and settings[k] != fixed[k]}
+    given = settings.to_dict() if isinstance(settings, InferenceSettings) else settings
+    clash = {k for k in fixed if k in given and given[k] != fixed[k]}
     if clash:
         raise UserError(f"settings {sorted(clash)} are fixed by this method ({fixed})")
-    unknown = set(settings) - known
-    if unknown:
-        raise UserError(f"unknown setting(s) {', '.join(sorted(unknown))}; known: {', '.join(sorted(known - {'method'}))}")
-    opts = dict(settings.get("solver_options") or {})
-    s = InferenceSettings(**{**settings, **fixed, "solver_options": tuple(sorted(opts.items()))})
+    s = settings if isinstance(settings, InferenceSettings) else InferenceSettings.from_dict({**settings, **fixed})
     res = infer(measured, s, require_optimal=False, examine=False)
     sol = res.solution
     info = {"solver": sol.solver, "solver_version": sol.solver_version, "formulation": sol.formulation,

@@ -6,7 +6,6 @@ ignored. Numbers are converted to SI here, once.
 
 from __future__ import annotations
 
-import dataclasses
 import math
 
 from dataclasses import dataclass, field
@@ -14,6 +13,7 @@ from pathlib import Path
 from typing import Any
 
 from ..data.perturbations import NOISE_DIAGONAL, NOISE_OFF_DIAGONAL
+from ..errors import UserError
 from ..files import read_toml
 from .errors import MeasuredConfigError, did_you_mean
 from .units import parse_quantity, unit_factor
@@ -60,15 +60,10 @@ class MeasuredConfig:
         """The InferenceSettings of the [inference] table (defaults: method 3, j = 2, SOC)."""
         from ..inference import InferenceSettings
 
-        known = {f.name for f in dataclasses.fields(InferenceSettings)}
-        for key in self.inference:
-            if key not in known:
-                raise MeasuredConfigError(f"{self.path}: [inference]: unknown key {key!r}"
-                                          f"{did_you_mean(key, known)}; known: {', '.join(sorted(known))}")
-        kw = dict(self.inference)
-        if "solver_options" in kw:
-            kw["solver_options"] = tuple(sorted(dict(kw["solver_options"]).items()))
-        return InferenceSettings(**kw)
+        try:
+            return InferenceSettings.from_dict(self.inference)
+        except UserError as err:
+            raise MeasuredConfigError(f"{self.path}: [inference]: {err}") from None
 
 
 def load_config(path: str | Path) -> MeasuredConfig:
