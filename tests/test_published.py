@@ -10,8 +10,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from harness.report.published import (COLUMNS, PUBLISHED_FILE, VERDICTS, comparison_frame, fit_readings,
-                                         load_published, tolerance, verdict, write_comparison)
+from harness.report.paper_tables import PUBLISHED_FILE
+from harness.report.published import (COLUMNS, VERDICTS, comparison_frame, fit_readings, load_published, tolerance,
+                                      verdict, write_comparison)
 
 SCENARIOS = Path(__file__).resolve().parents[1] / "scenarios"
 PUBLISHED = load_published()
@@ -92,9 +93,12 @@ def test_paper_table_rows_read_aggregate(tmp_path):
     near = frame.loc[("Table VII", "m3_j2", "N", "f_e_percent")]
     assert near["regenerated"] == pytest.approx(n_fe * 1.1) and near["verdict"] == "agrees"
     assert near["abs_diff"] == pytest.approx(0.1 * n_fe) and near["rel_diff"] == pytest.approx(0.1)
-    assert frame.loc[("Table VII", "m1_none", "N", "f_e_percent"), "verdict"] == "differs"
+    # a difference no hypothesis of harness/reference/hypotheses.toml applies to: cause unknown, none named
+    differs = frame.loc[("Table VII", "m1_none", "N", "f_e_percent")]
+    assert differs["verdict"] == "differs_cause_unknown" and differs["hypothesis"] == ""
     failed = frame.loc[("Table VII", "m1_origin", "none", "f_e_percent")]
     assert failed["verdict"] == "not_comparable" and "3 of 3 numerical_error" in failed["note"]
+    assert failed["hypothesis"] == "not_regenerated"  # no tidy.csv: nothing known of its points
     assert "degenerate" in frame.loc[("Table VII", "m1_none", "C", "f_e_percent"), "note"]
     assert frame.loc[("Table VII", "m1_none", "N", "theta_e_deg"), "regenerated"] == pytest.approx(50.0)
     assert set(frame["verdict"]) <= set(VERDICTS)
@@ -115,7 +119,7 @@ def test_claims_use_the_checks_and_fig07_is_measured(tmp_path):
         tmp_path / "fig07" / "aggregate.csv", index=False)
     frame = comparison_frame(tmp_path, SCENARIOS)
     claims = frame[frame["table"] == "qualitative"].set_index("row")
-    assert claims.loc["fig10", "verdict"] == "agrees" and claims.loc["fig05", "verdict"] == "differs"
+    assert claims.loc["fig10", "verdict"] == "agrees" and claims.loc["fig05", "verdict"] == "differs_cause_unknown"
     assert claims.loc["fig07", "regenerated"] == pytest.approx(np.mean([0.3 / 0.24, 0.2 / 0.16]))
     assert claims.loc["fig13", "verdict"] == "not_comparable"
 

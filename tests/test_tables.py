@@ -9,7 +9,7 @@ import pandas as pd
 import pytest
 
 from harness.report.outputs import aggregate_frame, cell_text, pivot_markdown
-from harness.report.published import load_published, pivot_published
+from harness.report.paper_tables import load_published, pivot_published
 from harness.sweep.spec import expand, load_scenario, parse_scenario
 
 SCENARIOS = Path(__file__).resolve().parents[1] / "scenarios"

@@ -120,6 +120,15 @@ def set_friction(ds: Dataset, mu: float, rng: np.random.Generator | None = None)
     return ds.replace(contact_friction=np.where(ds.contact_q >= 0, mu, ds.contact_friction))
 
 
+@PERTURBATIONS.register("wall_friction", draws=False, bounds={"mu": (0.0, float("inf"))})
+def set_wall_friction(ds: Dataset, mu: float, rng: np.random.Generator | None = None) -> Dataset:
+    """The mu of particle-wall contacts in the constraints (0: frictionless, one unknown each;
+    > 0: a Coulomb cone, three unknowns); particle-particle contacts keep theirs."""
+    if mu < 0:
+        raise UserError(f"wall friction coefficient must be >= 0, got {mu}")
+    return ds.replace(contact_friction=np.where(ds.contact_q < 0, mu, ds.contact_friction))
+
+
 @PERTURBATIONS.register("friction_scatter", draws=True, bounds={"relative_sd": (0.0, float("inf"))})
 def scatter_friction(ds: Dataset, relative_sd: float, rng: np.random.Generator) -> Dataset:
     """Per-contact friction scatter: mu_a = mu (1 + sd N(0,1)), clipped at 0 (pair contacts)."""

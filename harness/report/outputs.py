@@ -328,7 +328,7 @@ def _keys(agg: pd.DataFrame, by: list[str]) -> list[tuple]:
 
 def _per_metric_markdown(agg: pd.DataFrame, scenario: Scenario, rows_by: list[str], cols_by: list[str],
                          metrics: list[str]) -> str:
-    from .published import pivot_published
+    from .paper_tables import pivot_published
 
     published = pivot_published(scenario)
     row_keys, col_keys = _keys(agg, rows_by), _keys(agg, cols_by)

@@ -1,16 +1,14 @@
-"""Every number Lee & Hurley (2022) published, beside the regenerated one.
+"""Every number Lee & Hurley (2022) published, beside the regenerated one, with a verdict.
 
 The published values live in ``harness/reference/published_values.toml``; they are never an
 input to a computation. ``comparison_frame`` reads results/ only (aggregate.csv, tidy.csv,
-checks.json, table04.csv of each scenario), so a regeneration refreshes it; it gives one row
-per published number (``COLUMNS``) with a verdict under ``RULE``:
-
-- agrees: ``|regenerated - published| <= max(3 sd, 15 % of |published|, floor)``, sd the
-  replicate spread (ddof = 1; 0 for a deterministic cell) and floor 0.5 for a percentage
-  (0.5 percentage point) or an angle (0.5 deg), 0 otherwise;
-- differs: beyond that;
-- not_comparable: nothing regenerated to set beside it (no result, no optimal point, or a
-  qualitative statement the checks do not test).
+checks, table04.csv of each scenario), so a regeneration refreshes it; it gives one row per
+published number (``COLUMNS``). Each row first gets a base verdict from the agreement rule
+(``RULE``) and the facts of its cell (harness.report.cell_facts): where the method's exact
+answer is known the paper is compared with it, a cell whose replicates differ in kind gets no
+sd-based verdict. Every row that does not agree is then given a class by the hypotheses of
+harness/reference/hypotheses.toml (harness.report.hypotheses), whose outcomes are computed
+from results/: ``verdict`` in ``VERDICTS``, ``hypothesis`` the ids that were tested.
 
 Paper tables are mapped onto scenario cells by the ``published`` key of the case tables of
 the scenario whose ``outputs.table.published`` names them (see scenarios/table07.toml).
@@ -29,25 +27,26 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from ..files import read_toml
-from ..paths import REFERENCE_DIR
 from ..sweep.spec import Scenario, find_scenarios
+from .cell_facts import CellFacts, cell_facts
+from .paper_tables import TABLE_METRICS, load_published, table_mapping
+from .hypotheses import CLASSES, Context, decide, load_hypotheses
 
 log = logging.getLogger(__name__)
 
-PUBLISHED_FILE = REFERENCE_DIR / "published_values.toml"
 COLUMNS = ["table", "row", "column", "metric", "published", "regenerated", "regenerated_sd", "n_replicates",
-           "abs_diff", "rel_diff", "verdict", "note"]
-VERDICTS = ("agrees", "differs", "not_comparable")
+           "abs_diff", "rel_diff", "exact", "identified", "verdict", "hypothesis", "cause", "note"]
+VERDICTS = CLASSES
 #: absolute floor of the agreement tolerance per published unit
 FLOORS = {"percent": 0.5, "deg": 0.5}
 REL_TOL, K_SD = 0.15, 3.0
-RULE = ("agrees when |regenerated - published| <= max(3 sd, 15 % of |published|, floor), sd the spread over "
-        "replicates (0 for a deterministic cell), floor 0.5 percentage point for f_e (%) and 0.5 deg for "
-        "theta_e, 0 for every other quantity; differs beyond; not_comparable when nothing regenerated stands "
-        "beside the published value")
-#: our metric -> (suffix of the published column, factor from our unit to the paper's, unit)
-TABLE_METRICS = {"f_e": ("f_e", 100.0, "percent"), "theta_e_deg": ("theta_e", 1.0, "deg")}
+RULE = ("agrees when |regenerated - published| <= max(3 sd, 15 % of |published|, floor) + spread, sd the spread "
+        "over replicates (0 for a deterministic cell), floor 0.5 percentage point for f_e (%) and 0.5 deg for "
+        "theta_e, 0 for every other quantity, spread how far the metric moves over the optimal set where the "
+        "optimum does not pin the forces; where the method's exact answer is known (exact stresses: the true "
+        "forces attain the optimum) the paper is compared with that answer; a cell whose replicates differ in "
+        "kind (some f = 0 or not optimal) gets no sd-based verdict; every other verdict is the class of the "
+        "tested hypotheses (harness/reference/hypotheses.toml)")
 #: the paper's tables of per-case numbers (the scenario files name them in outputs.table.published)
 PAPER_TABLES = {"table_VII": "Table VII", "table_VIII": "Table VIII", "table_IX": "Table IX",
                 "table_X": "Table X", "table_XI": "Table XI"}
@@ -59,21 +58,24 @@ CLAIM_SCENARIOS = {"fig05": ["fig05"], "fig10": ["fig10"], "fig11_12": ["fig11",
 FIG07_SD, FIG09_RANGE, FIG17_A_MAX = 1.2, (1.0, 2.0), 10.0
 
 
-def load_published(path: Path = PUBLISHED_FILE) -> dict[str, Any]:
-    """The transcribed published values (the project's copy, with its citation header)."""
-    return read_toml(path, "published values")
-
-
-def tolerance(published: float, sd: float, unit: str) -> float:
+def tolerance(published: float, sd: float, unit: str, spread: float | None = None) -> float:
     """Half-width of the agreement band of one published number (``RULE``)."""
     sd = sd if sd is not None and np.isfinite(sd) else 0.0
-    return max(K_SD * sd, REL_TOL * abs(published), FLOORS.get(unit, 0.0))
+    extra = spread if spread is not None and np.isfinite(spread) else 0.0
+    return max(K_SD * sd, REL_TOL * abs(published), FLOORS.get(unit, 0.0)) + extra
 
 
-def verdict(published: float, regenerated: float | None, sd: float | None, unit: str) -> str:
+def verdict(published: float, regenerated: float | None, sd: float | None, unit: str,
+            spread: float | None = None) -> str:
+    """The agreement rule alone: agrees, differs or not_comparable."""
     if regenerated is None or not np.isfinite(regenerated):
         return "not_comparable"
-    return "agrees" if abs(regenerated - published) <= tolerance(published, sd, unit) else "differs"
+    return "agrees" if abs(regenerated - published) <= tolerance(published, sd, unit, spread) else "differs"
+
+
+def agrees(published: float, value: float, sd: float = 0.0, unit: str = "") -> bool:
+    """``verdict(...) == "agrees"`` for expressions (harness.report.hypotheses)."""
+    return verdict(published, float(value), sd, unit) == "agrees"
 
 
 @dataclass
@@ -88,63 +90,39 @@ class Row:
     n_replicates: int = 0
     note: str = ""
     unit: str = ""
-    verdict: str = ""
+    verdict: str = ""  # a base verdict set by a direct measurement (claims); else the rule's
+    facts: CellFacts | None = None
+
+    def base(self) -> str:
+        """The verdict before hypotheses (harness.report.hypotheses.BASES)."""
+        f = self.facts
+        if f is not None and f.certified and f.identified and f.exact is not None:
+            return "agrees" if abs(f.exact - self.published) <= tolerance(self.published, 0.0, self.unit) \
+                else "differs_exact"
+        if self.verdict:
+            return self.verdict
+        if f is not None and f.mixed:
+            return "mixed"
+        if f is not None and f.identified is False and f.spread is None and not f.certified:
+            return "not_comparable"
+        return verdict(self.published, self.regenerated, self.regenerated_sd, self.unit, f.spread if f else None)
 
     def record(self) -> dict[str, Any]:
         reg = self.regenerated if self.regenerated is not None and np.isfinite(self.regenerated) else None
-        v = self.verdict or verdict(self.published, reg, self.regenerated_sd, self.unit)
         diff = None if reg is None else reg - self.published
         rel = None if diff is None or self.published == 0 else diff / abs(self.published)
+        f = self.facts
+        exact = f.exact if f is not None and f.certified and f.identified else None
+        kinds = f.kinds if f is not None else {}
         return {"table": self.table, "row": self.row, "column": self.column, "metric": self.metric,
                 "published": self.published, "regenerated": reg, "regenerated_sd": self.regenerated_sd,
                 "n_replicates": self.n_replicates, "abs_diff": None if diff is None else abs(diff),
-                "rel_diff": rel, "verdict": v, "note": self.note}
+                "rel_diff": rel, "exact": exact, "identified": None if f is None else f.identified,
+                "verdict": self.base(), "hypothesis": "", "cause": "", "note": self.note,
+                "kinds": kinds}
 
 
 # ---- paper tables on scenario cells -----------------------------------------------------
-
-def _published_keys(scenario: Scenario, axes: list[str]) -> list[dict[str, str]] | None:
-    """For one axis list (the table's rows or columns), label -> published key; None if absent."""
-    if len(axes) != 1 or axes[0] not in scenario.cases:
-        return None
-    keys = {c["label"]: c["published"] for c in scenario.cases[axes[0]] if "published" in c}
-    return [keys] if keys else None
-
-
-def _table_mapping(scenario: Scenario) -> tuple[str, str, str, dict[str, str], dict[str, str]] | None:
-    """(published table, row axis, column axis, row label -> key, column label -> key)."""
-    spec = scenario.outputs.get("table") or {}
-    name = spec.get("published")
-    if not name:
-        return None
-    rows, cols = list(spec.get("rows", [])), list(spec.get("columns", []))
-    rk, ck = _published_keys(scenario, rows), _published_keys(scenario, cols)
-    if rk is None or ck is None:
-        log.warning("%s: outputs.table.published needs one row and one column case axis with 'published' keys",
-                    scenario.path)
-        return None
-    return name, rows[0], cols[0], rk[0], ck[0]
-
-
-def pivot_published(scenario: Scenario, published: dict[str, Any] | None = None) -> dict[tuple, float]:
-    """(row labels, column labels, our metric) -> the published value in the table's display unit."""
-    mapping = _table_mapping(scenario)
-    if mapping is None:
-        return {}
-    name, _, _, rows, cols = mapping
-    table = (published or load_published()).get(name, {})
-    out = {}
-    for rlabel, rkey in rows.items():
-        values = table.get(rkey)
-        if values is None:
-            continue
-        for clabel, ckey in cols.items():
-            for metric, (suffix, _, _) in TABLE_METRICS.items():
-                col = f"{ckey}_{suffix}"
-                if col in table["columns"]:
-                    out[((rlabel,), (clabel,), metric)] = float(values[table["columns"].index(col)])
-    return out
-
 
 def _read_csv(path: Path) -> pd.DataFrame | None:
     return pd.read_csv(path) if path.is_file() else None
@@ -172,11 +150,16 @@ def _cell_row(row: Row, cell: pd.Series | None, metric: str, factor: float, miss
     return row
 
 
-def paper_table_rows(name: str, table: dict[str, Any], scenario: Scenario | None, results: Path) -> list[Row]:
-    """One Row per number of a paper table (VII-XI), regenerated from its scenario's aggregate.csv."""
+def paper_table_rows(name: str, table: dict[str, Any], scenario: Scenario | None, results: Path,
+                     certifying: set[str] = frozenset()) -> list[Row]:
+    """One Row per number of a paper table (VII-XI), regenerated from its scenario's aggregate.csv,
+    with the facts of its cell from tidy.csv (``certifying``: the chain steps that keep the true
+    forces an exact optimum)."""
     title = PAPER_TABLES[name]
     agg = _read_csv(results / scenario.name / "aggregate.csv") if scenario else None
-    mapping = _table_mapping(scenario) if scenario else None
+    tidy = _read_csv(results / scenario.name / "tidy.csv") if scenario else None
+    labels: dict[tuple[str, str], dict[str, str]] = {}
+    mapping = table_mapping(scenario) if scenario else None
     index: dict[tuple[str, str], pd.Series] = {}
     where = f"results/{scenario.name}/aggregate.csv" if scenario else f"no scenario file names {name}"
     if agg is not None and mapping and not {mapping[1], mapping[2]} <= set(agg.columns):
@@ -187,6 +170,7 @@ def paper_table_rows(name: str, table: dict[str, Any], scenario: Scenario | None
         for _, r in agg.iterrows():
             if r[raxis] in rmap and r[caxis] in cmap:
                 index[(rmap[r[raxis]], cmap[r[caxis]])] = r
+                labels[(rmap[r[raxis]], cmap[r[caxis]])] = {raxis: r[raxis], caxis: r[caxis]}
     out = []
     by_suffix = {v[0]: (k, v[1], v[2]) for k, v in TABLE_METRICS.items()}
     for rkey, values in table.items():
@@ -199,6 +183,8 @@ def paper_table_rows(name: str, table: dict[str, Any], scenario: Scenario | None
             row = Row(title, rkey, ckey, f"{suffix}_{'percent' if unit == 'percent' else 'deg'}", float(value),
                       unit=unit)
             out.append(_cell_row(row, index.get((rkey, ckey)), metric, factor, f"not regenerated ({where})"))
+            if (rkey, ckey) in labels:
+                row.facts = cell_facts(tidy, labels[(rkey, ckey)], metric, factor, set(certifying))
     return out
 
 
@@ -362,8 +348,7 @@ def _fig07(text: str, results: Path) -> Row:
     row.regenerated, row.regenerated_sd, row.n_replicates = float(np.mean(ratios)), float(np.std(ratios, ddof=1)) \
         if len(ratios) > 1 else 0.0, len(ratios)
     row.note = (f"{text} — Gaussian sd of f_se/<|f_GT|> per state: {min(raw):.3g} to {max(raw):.3g} (moves with P); "
-                f"divided by the state's f_e: {min(ratios):.3g} to {max(ratios):.3g} (a Gaussian gives 1.25), so "
-                "the paper's 1.2 reads as errors normalised by their mean magnitude")
+                f"divided by the state's f_e: {min(ratios):.3g} to {max(ratios):.3g} (a Gaussian gives sqrt(pi/2) = 1.25)")
     return row
 
 
@@ -408,20 +393,31 @@ def _fig17(text: str, results: Path) -> Row:
     return row
 
 
-def claim_rows(claims: dict[str, str], results: Path) -> list[Row]:
+def _checks(name: str, results: Path, scenarios: dict[str, Scenario]) -> list[dict[str, Any]]:
+    """The [[expect]] checks of one scenario, evaluated on its committed aggregate.csv with the
+    scenario file as it is now (so a corrected check needs no re-run); checks.json without one."""
+    from .outputs import evaluate_checks
+
+    agg = _read_csv(results / name / "aggregate.csv")
+    if agg is not None and name in scenarios:
+        try:
+            return evaluate_checks(agg, scenarios[name])
+        except KeyError as err:  # an aggregate older than the scenario's axes
+            log.warning("%s: checks not evaluated on aggregate.csv (%s); using checks.json", name, err)
+    path = results / name / "checks.json"
+    return json.loads(path.read_text()) if path.is_file() else []
+
+
+def claim_rows(claims: dict[str, str], results: Path, scenarios: dict[str, Scenario] | None = None) -> list[Row]:
     """Each qualitative statement, measured (Figs. 7, 9, 17) or judged by the [[expect]] checks of its
-    scenarios (checks.json)."""
+    scenarios."""
     out = []
     direct = {"fig07": _fig07, "fig09": _fig09, "fig17": _fig17}
     for key, text in claims.items():
         if key in direct:
             out.append(direct[key](text, results))
             continue
-        checks = []
-        for name in CLAIM_SCENARIOS.get(key, []):
-            path = results / name / "checks.json"
-            if path.is_file():
-                checks += json.loads(path.read_text())
+        checks = [c for name in CLAIM_SCENARIOS.get(key, []) for c in _checks(name, results, scenarios or {})]
         tested = [c for c in checks if c.get("holds") is not None]
         row = Row("qualitative", key, "claim", "trend", math.nan, note=text)
         if not tested:
@@ -440,14 +436,9 @@ def claim_rows(claims: dict[str, str], results: Path) -> list[Row]:
 
 # ---- the whole comparison ---------------------------------------------------------------
 
-def comparison_frame(results: Path, scenarios_dir: Path, published: dict[str, Any] | None = None) -> pd.DataFrame:
-    """One row per published number, in the order of the published file."""
-    published = published or load_published()
-    by_table = {}
-    for s in find_scenarios(scenarios_dir):
-        name = (s.outputs.get("table") or {}).get("published")
-        if name:
-            by_table[name] = s
+def _rows(results: Path, scenarios: list[Scenario], published: dict[str, Any], certifying: set[str]) -> list[Row]:
+    """Every published number as a Row with its regenerated side, in the order of the published file."""
+    by_table = {(s.outputs.get("table") or {}).get("published"): s for s in scenarios}
     rows: list[Row] = []
     for key, section in published.items():
         if key == "table_IV":
@@ -457,14 +448,46 @@ def comparison_frame(results: Path, scenarios_dir: Path, published: dict[str, An
         elif key == "table_VI":
             rows += table_vi_rows(section, results)
         elif key in PAPER_TABLES:
-            rows += paper_table_rows(key, section, by_table.get(key), results)
+            rows += paper_table_rows(key, section, by_table.get(key), results, certifying)
         elif key == "regression":
             rows += regression_rows(section, results)
         elif key == "qualitative":
-            rows += claim_rows(section, results)
+            rows += claim_rows(section, results, {s.name: s for s in scenarios})
         else:
             log.warning("published values: section %s has no comparison", key)
-    return pd.DataFrame([r.record() for r in rows], columns=COLUMNS)
+    return rows
+
+
+def comparison_frame(results: Path, scenarios_dir: Path, published: dict[str, Any] | None = None,
+                     hypotheses_file: Path | None = None) -> pd.DataFrame:
+    """One row per published number, in the order of the published file, with its verdict class."""
+    from .hypotheses import HYPOTHESES_FILE
+
+    published = published or load_published()
+    hypotheses, extra = load_hypotheses(hypotheses_file or HYPOTHESES_FILE)
+    certifying = set(extra.get("certificate", {}).get("steps", []))
+    records = [r.record() for r in _rows(results, find_scenarios(scenarios_dir), published, certifying)]
+    frame = pd.DataFrame(records)
+    ctx = Context(results, published, frame, fit_readings(results), agrees, extra.get("tables", {}))
+    tally: dict[str, dict[str, Any]] = {h.id: {"supported": 0, "refuted": 0, "example": None} for h in hypotheses}
+    for i, rec in enumerate(records):
+        final, tested = decide(rec["verdict"], rec, hypotheses, lambda r: {**ctx.namespace(r), **_kind_names(r)})
+        frame.at[i, "verdict"] = final
+        frame.at[i, "hypothesis"] = "; ".join(h.id for h, _ in tested)
+        frame.at[i, "cause"] = " | ".join(f"{h.id}: {o.text()}" for h, o in tested)
+        for h, o in tested:
+            tally[h.id][o.status] += 1
+            tally[h.id]["example"] = tally[h.id]["example"] or o
+    out = frame[COLUMNS].copy()
+    out.attrs["hypotheses"] = [(h, tally[h.id]) for h in hypotheses]
+    return out
+
+
+def _kind_names(rec: dict[str, Any]) -> dict[str, Any]:
+    """The replicate kinds of the row's cell as expression names (0 where unknown)."""
+    kinds = rec.get("kinds") or {}
+    return {"n_forces": kinds.get("with forces", 0), "n_zero": kinds.get("f = 0", 0),
+            "n_not_optimal": kinds.get("not optimal", 0)}
 
 
 def write_comparison(results: Path, scenarios_dir: Path) -> tuple[Path, pd.DataFrame]:
@@ -513,356 +536,3 @@ def fit_readings(results: Path) -> list[dict[str, Any]]:
         out.append({"reading": label, "n_points": int(sel.sum()), "A_range": (float(A[sel].min()), float(A[sel].max())),
                     "a": a, "a_sd": a_se, **fit})
     return out
-
-
-def _state_value(results: Path, scenario: str, metric: str, where: dict[str, Any]) -> float | None:
-    agg = _read_csv(results / scenario / "aggregate.csv")
-    if agg is None or f"{metric}_mean" not in agg:
-        return None
-    for k, v in where.items():
-        if k not in agg:
-            return None
-        agg = agg[np.isclose(agg[k], v)] if isinstance(v, float) else agg[agg[k] == v]
-    return float(agg[f"{metric}_mean"].mean()) if len(agg) else None
-
-
-def fit_readings_markdown(results: Path, published: dict[str, Any]) -> list[str]:
-    """The write-up of the Eq. 28-29 readings, numbers from results/fig17 and Tables VII-VIII."""
-    rows = fit_readings(results)
-    if not rows:
-        return ["*Eq. 28-29 readings: results/fig17 not regenerated.*", ""]
-    reg = regression_rows(published["regression"], results)
-    a_pub = reg[0].published
-    lines = ["| reading | points | A range | a (Eq. 28) | b | c | d |", "|---|---|---|---|---|---|---|"]
-    for r in rows:
-        lines.append(f"| {r['reading']} | {r['n_points']} | {r['A_range'][0]:.2g} – {r['A_range'][1]:.3g} | "
-                     f"{r['a']:.3f} ± {r['a_sd']:.2g} | " + " | ".join(
-                         f"{r[k]:.3g}" if k in r else "—" for k in "bcd") + " |")
-    lines.append(f"| paper | | | {a_pub:g} | " + " | ".join(f"{x.published:g}" for x in reg[1:]) + " |")
-    out = lines + [""]
-    # the paper's own noise cells against its Eq. 28, at the A of our 0.1 MPa packings
-    checks, needed = [], []
-    for geo, table in (("uniaxial", "table_VII"), ("triaxial", "table_VIII")):
-        A = _state_value(results, "fig17", "A_true", {"geometry": geo, "E": 1, "P": 0.1})
-        tab = published.get(table, {})
-        if A is None or "m3_j2" not in tab:
-            continue
-        f_pub = tab["m3_j2"][tab["columns"].index("N_f_e")] / 100
-        checks.append(f"{geo} 0.1 MPa (A = {A:.3g} here, {3 * A:.3g} on the mean pressure): Eq. 28 predicts "
-                      f"f_e = {100 * a_pub * A:.1f} % ({100 * a_pub * 3 * A:.1f} %), the paper's own "
-                      f"{PAPER_TABLES[table]} (N, method 3, j = 2) reports {100 * f_pub:.1f} %, which needs "
-                      f"a = {f_pub / A:.2f} ({f_pub / (3 * A):.2f})")
-        needed.append(f_pub / A)
-    if checks:
-        ours = rows[0]["a"]
-        out += ["Eq. 28 against the paper's own noise-only cells: " + "; ".join(checks) + ". The paper's own "
-                f"tables need an a {min(needed) / a_pub:.1f}-{max(needed) / a_pub:.1f} times its Eq. 28 (on the "
-                f"trace); our fit over every point is {ours / a_pub:.1f} times it. The slope also depends on the "
-                f"range fitted ({rows[0]['a']:.2f} to {max(r['a'] for r in rows if 'relative' not in r['reading']):.2f} "
-                "above): f_e grows more slowly than A, so the linear form is a range-dependent summary.", ""]
-    return out
-
-
-# ---- the report's view ------------------------------------------------------------------
-
-#: scenario -> the comparison tables shown in its report section (paper tables VII-XI and the
-#: qualitative claims are found from the scenario itself)
-SECTION_TABLES = {"table04": ["Table IV", "Section III C"], "table06": ["Table VI"], "fig17": ["Eq. 28", "Eq. 29"]}
-
-
-def section_frame(scenario: Scenario, frame: pd.DataFrame) -> pd.DataFrame:
-    """The comparison rows that belong to one scenario's report section."""
-    tables = list(SECTION_TABLES.get(scenario.name, []))
-    name = (scenario.outputs.get("table") or {}).get("published")
-    if name in PAPER_TABLES:
-        tables.append(PAPER_TABLES[name])
-    claims = [k for k in frame.loc[frame["table"] == "qualitative", "row"]
-              if k == scenario.name or scenario.name in k.split("_") or
-              (k.startswith(scenario.name[:3]) and scenario.name[3:] in k[3:].split("_"))]
-    sel = frame["table"].isin(tables) | ((frame["table"] == "qualitative") & frame["row"].isin(claims))
-    return frame[sel]
-
-
-def _num(v: Any, sd: Any = None) -> str:
-    if v is None or (isinstance(v, float) and not np.isfinite(v)):
-        return "—"
-    text = f"{v:.4g}"
-    if sd is not None and isinstance(sd, float) and np.isfinite(sd) and sd > 0:
-        text += f" ± {sd:.2g}"
-    return text
-
-
-def comparison_markdown(rows: pd.DataFrame) -> str:
-    """Published beside regenerated (mean ± sd), with the verdict, as a Markdown table."""
-    head = "| row | column | published | regenerated (mean ± sd) | n | verdict | note |\n|---|---|---|---|---|---|---|\n"
-    body = "".join(f"| {r.row} | {r.column} | {_num(r.published)} | {_num(r.regenerated, r.regenerated_sd)} | "
-                   f"{r.n_replicates} | {r.verdict} | {r.note if isinstance(r.note, str) else ''} |\n"
-                   for r in rows.itertuples())
-    return head + body
-
-
-def verdict_counts(rows: pd.DataFrame) -> str:
-    counts = rows["verdict"].value_counts()
-    return ", ".join(f"{int(counts.get(v, 0))} {v.replace('_', ' ')}" for v in VERDICTS)
-
-
-def _excess(rows: pd.DataFrame) -> pd.Series:
-    """|diff| in units of the agreement tolerance (how far beyond the band a number lies)."""
-    def one(r):
-        unit = "percent" if r.metric.endswith("percent") else ("deg" if r.metric.endswith("deg") else "")
-        tol = tolerance(r.published, r.regenerated_sd if pd.notna(r.regenerated_sd) else 0.0, unit)
-        return r.abs_diff / tol if tol > 0 and pd.notna(r.abs_diff) else np.nan
-    return rows.apply(one, axis=1)
-
-
-def _readings_cell(results: Path, reading_prefix: str, column: str) -> float | None:
-    agg = _read_csv(results / "study_table09_readings" / "aggregate.csv")
-    if agg is None or "reading" not in agg:
-        return None
-    sel = agg[agg["reading"].str.startswith(reading_prefix) & (agg["error"] == column)]
-    return float(sel["f_e_mean"].iloc[0]) if len(sel) and pd.notna(sel["f_e_mean"].iloc[0]) else None
-
-
-def reading_assessment(results: Path, published: dict[str, Any]) -> list[dict[str, Any]]:
-    """Each reading of study_table09_readings: its f_e (%) in S1, N+S1 and N+S1+C, and whether it keeps
-    the cells where the paper and the spec agree (Table VII S and Table IX S1, method 3, j = 2)."""
-    agg = _read_csv(results / "study_table09_readings" / "aggregate.csv")
-    if agg is None or "reading" not in agg:
-        return []
-    vii, ix = published["table_VII"], published["table_IX"]
-    anchors = {"S1": vii["m3_j2"][vii["columns"].index("S_f_e")], "N+S1": ix["j2"][ix["columns"].index("S1_f_e")]}
-    out = []
-    for reading in dict.fromkeys(agg["reading"]):
-        cells = {c: _cell_value(results, "study_table09_readings", {"reading": reading, "error": c}, "f_e")
-                 for c in ("S1", "N+S1", "N+S1+C")}
-        keeps = None
-        if all(cells[c] for c in anchors):
-            keeps = all(verdict(anchors[c], 100 * cells[c][0], 100 * cells[c][1], "percent") == "agrees"
-                        for c in anchors)
-        out.append({"reading": reading, **{c: (100 * v[0] if v else None) for c, v in cells.items()},
-                    "keeps": keeps})
-    return out
-
-
-def cause(row: pd.Series, results: Path) -> str:
-    """The measured cause of one difference, from results/ (or what is not yet known)."""
-    t, r, c = row["table"], row["row"], row["column"]
-    if t in ("Table IX", "Table X", "Table XI") and "C" in c.split("+") and c.split("+")[0].startswith("S"):
-        readings = [x for x in reading_assessment(results, load_published()) if x["N+S1+C"] is not None]
-        if not readings:
-            return "only the columns with both missing stresses and missing contacts differ; readings not run yet"
-        kept = [x for x in readings if x["keeps"] and not x["reading"].startswith("reference")]
-        broken = [x for x in readings if x["keeps"] is False and not x["reading"].startswith("reference")]
-        if not kept and not broken:
-            return ("every column with both S and C differs, every other agrees; the readings study ran without "
-                    "its S-only cells, so no reading is assessed yet")
-        text = ("every column with both S and C differs, every other agrees. Readings that keep the paper's S-only "
-                "cells give N+S1+C = " + (f"{min(x['N+S1+C'] for x in kept):.0f}-{max(x['N+S1+C'] for x in kept):.0f} %"
-                                          if kept else "—"))
-        if broken:
-            text += "; " + "; ".join(f"'{x['reading']}' reaches {x['N+S1+C']:.0f} % but gives S1 = {x['S1']:.1f} % "
-                                     f"and N+S1 = {x['N+S1']:.0f} %, against the paper's" for x in broken) + \
-                " 0 % and 34 %: rejected"
-        return text + " (study_table09_readings); cause not found"
-    if t in ("Table VII", "Table VIII") and r.startswith("m1") and c == "C":
-        return ("with one contact missing only f = 0 satisfies K_eq f = 0 exactly (our cell: every force 0); "
-                "the paper's value implies its solver met K_eq f = 0 only to a tolerance")
-    if t in ("Table VII", "Table VIII") and r.startswith("m1") and r.endswith(("unit", "origin")):
-        return ("method 1 is exactly invariant under a unit change and an origin shift (K_eq f = 0 makes the "
-                "origin-dependent moment and stress rows equal to the centred ones), so a change of the value "
-                "with the unit or origin is the solver's precision, not the method")
-    if t in ("Table VII", "Table VIII") and r.startswith("m2") and r.endswith(("unit", "origin")):
-        return ("method 2 is not invariant (the unit or origin reweights its force and moment rows); our solves "
-                "are optimal, the paper's may not be (its method 1 moves with the origin, which only precision can do)")
-    if t == "Table IV":
-        return "a property of the DEM packing (table04, DEM protocol); not explained by an experiment here"
-    if t == "Eq. 28":
-        return ("the slope depends on the A range fitted (Eq. 28-29 readings: f_e grows more slowly than A), and the "
-                "paper's Eq. 28 disagrees with its own Tables VII-VIII noise cells more than with ours")
-    if t == "Eq. 29":
-        return ("refitted on every A range of the Eq. 28-29 readings this coefficient hardly moves, so the range is not "
-                "the cause; not found")
-    if t == "Table VI" and row["metric"] == "n_virtual":
-        return "a property of the packing (our random packing has other near-contacts); the errors agree"
-    return ""
-
-
-def summary_markdown(frame: pd.DataFrame, results: Path, top: int = 14, per_source: int = 3) -> list[str]:
-    """The head of results/README.md: verdict counts and the largest differences with their cause."""
-    lines = [f"**Published numbers** (`published_comparison.csv`, {len(frame)} numbers from "
-             "`harness/reference/published_values.toml`): " + verdict_counts(frame) + f". Rule: {RULE}.", ""]
-    by_table = frame.groupby("table", sort=False)["verdict"]
-    lines += ["| source | " + " | ".join(VERDICTS) + " |", "|---|" + "---|" * len(VERDICTS)]
-    for t, v in by_table:
-        counts = v.value_counts()
-        lines.append(f"| {t} | " + " | ".join(str(int(counts.get(k, 0))) for k in VERDICTS) + " |")
-    lines.append("")
-    differs = frame[(frame["verdict"] == "differs") & frame["abs_diff"].notna()].copy()
-    if not differs.empty:
-        differs["excess"] = _excess(differs)
-        # the worst few of each source, so one table's many differences do not hide the others'
-        differs = (differs.sort_values("excess", ascending=False).groupby("table", sort=False).head(per_source)
-                   .head(top))
-        lines += [f"Largest differences (|diff| in units of the agreement band), with the cause measured:", "",
-                  "| source | row | column | metric | published | regenerated | × band | cause |",
-                  "|---|---|---|---|---|---|---|---|"]
-        for _, r in differs.iterrows():
-            lines.append(f"| {r['table']} | {r['row']} | {r['column']} | {r['metric']} | {_num(r['published'])} | "
-                         f"{_num(r['regenerated'], r['regenerated_sd'])} | {r['excess']:.1f} | {cause(r, results)} |")
-        lines.append("")
-    return lines
-
-
-def _cell_value(results: Path, scenario: str, labels: dict[str, str], metric: str) -> tuple[float, float] | None:
-    agg = _read_csv(results / scenario / "aggregate.csv")
-    if agg is None or f"{metric}_mean" not in agg or not set(labels) <= set(agg.columns):
-        return None
-    for k, v in labels.items():
-        agg = agg[agg[k] == v]
-    if not len(agg) or pd.isna(agg[f"{metric}_mean"].iloc[0]):
-        return None
-    return float(agg[f"{metric}_mean"].iloc[0]), float(agg[f"{metric}_sd"].fillna(0).iloc[0])
-
-
-def _paper_m1(published: dict[str, Any]) -> str:
-    """The paper's method 1 f_e under a unit change (noise) and an origin shift (no error), Table VII."""
-    tab = published.get("table_VII", {})
-    if not {"m1_unit", "m1_origin", "columns"} <= set(tab):
-        return "unit and origin rows"
-    cols = tab["columns"]
-    return (f"Table VII: f_e = {tab['m1_unit'][cols.index('N_f_e')]:g} % under noise in micrometres against "
-            f"{tab['m1_none'][cols.index('N_f_e')]:g} % in metres, {tab['m1_origin'][cols.index('none_f_e')]:g} % "
-            "without any error at the origin shift")
-
-
-def _sc_pattern(published: dict[str, Any]) -> str:
-    """The paper's own S-with-C cells against its S-only ones, over Tables IX-XI (f_e, %)."""
-    sc, s_only = [], []
-    for name in ("table_IX", "table_X", "table_XI"):
-        tab = published.get(name, {})
-        for key, values in tab.items():
-            if key == "columns":
-                continue
-            for col, v in zip(tab["columns"], values):
-                if not col.endswith("_f_e"):
-                    continue
-                parts = col[:-4].split("+")
-                if parts[0].startswith("S") and "C" in parts:
-                    sc.append(v)
-                elif parts[0].startswith("S") and len(parts) == 1:
-                    s_only.append(v)
-    if not sc or not s_only:
-        return ""
-    return (f" In the paper, every S-with-C cell of Tables IX-XI lies at {min(sc):g}-{max(sc):g} % whatever n_p "
-            f"(0.5, 0.25 or 0.05), against {min(s_only):g}-{max(s_only):g} % with S alone and "
-            f"{published['table_IX']['j2'][published['table_IX']['columns'].index('C_f_e')]:g} % "
-            "with C alone (j = 2): a jump that hardly depends on how many stresses are missing (the readings "
-            "below test what could cause it).")
-
-
-def differences_markdown(results: Path, frame: pd.DataFrame, published: dict[str, Any] | None = None) -> str:
-    """The report's write-up of the experiments on the large differences (issue 9, section 5)."""
-    published = published or load_published()
-    out = ["## Published numbers we do not match: readings tested by experiment", "",
-           "Each reading of the paper that could explain a difference was run or refitted; the harness keeps the "
-           "reading `docs/method.md` fixes unless a test below shows the paper used another. Numbers are read "
-           "from the result folders when this report is written.", ""]
-    # Tables IX-XI: S x C
-    ix = frame[frame["table"].isin(["Table IX", "Table X", "Table XI"]) & frame["verdict"].isin(["agrees", "differs"])]
-    if not ix.empty:
-        both = ix["column"].map(lambda c: "C" in c.split("+") and c.split("+")[0].startswith("S"))
-        out += ["### Tables IX-XI: missing stresses together with missing contacts", "",
-                f"Of the Tables IX-XI numbers regenerated, the columns with both S and C: "
-                f"{verdict_counts(ix[both])}; all other columns: {verdict_counts(ix[~both])}. "
-                "So the paper's errors jump when S and C are combined, while ours add up." + _sc_pattern(published)
-                if both.any() else "", ""]
-        agg = _read_csv(results / "study_table09_readings" / "aggregate.csv")
-        if agg is not None and "reading" in agg:
-            cols = list(dict.fromkeys(agg["error"]))
-            out += ["f_e (%) of method 3, j = 2, uniaxial 0.1 MPa under each reading (`study_table09_readings`, "
-                    "mean ± sd over replicates):", "",
-                    "| reading | " + " | ".join(cols) + " |", "|---|" + "---|" * len(cols)]
-            for reading in dict.fromkeys(agg["reading"]):
-                cells = []
-                for c in cols:
-                    v = _cell_value(results, "study_table09_readings", {"reading": reading, "error": c}, "f_e")
-                    cells.append(f"{100 * v[0]:.1f} ± {100 * v[1]:.1f}" if v else "—")
-                out.append(f"| {reading} | " + " | ".join(cells) + " |")
-            ix, vii = published.get("table_IX", {}), published.get("table_VII", {})
-
-            def paper_cell(col: str) -> str:
-                """With noise: Table IX (j = 2); without: Table VII (method 3, j = 2), S1 there being S."""
-                tab, row, key = (ix, "j2", col[2:]) if col.startswith("N+") else (vii, "m3_j2", col.replace("S1", "S"))
-                name = f"{key}_f_e"
-                return f"{tab[row][tab['columns'].index(name)]:g}" if tab and name in tab["columns"] else "—"
-            out.append("| paper (Table VII without noise, IX with; j = 2) | " + " | ".join(paper_cell(c) for c in cols)
-                       + " |")
-            assessed = reading_assessment(results, published)
-            kept = [x for x in assessed if x["keeps"] and not x["reading"].startswith("reference")]
-            broken = [x for x in assessed if x["keeps"] is False and not x["reading"].startswith("reference")]
-            vii, ix = published["table_VII"], published["table_IX"]
-            s_pub, ns_pub = vii["m3_j2"][vii["columns"].index("S_f_e")], ix["j2"][ix["columns"].index("S1_f_e")]
-            text = [f"A reading must keep the cells where the paper and the spec agree (S1 alone: {s_pub:g} % in "
-                    f"Table VII; N+S1: {ns_pub:g} % in Table IX)."]
-            if kept:
-                text.append(f"The readings that do ({', '.join(x['reading'] for x in kept)}) give N+S1+C = "
-                            f"{min(x['N+S1+C'] for x in kept):.0f}-{max(x['N+S1+C'] for x in kept):.0f} %.")
-            for x in broken:
-                text.append(f"'{x['reading']}' reaches N+S1+C = {x['N+S1+C']:.0f} %, but it also gives S1 = "
-                            f"{x['S1']:.1f} % and N+S1 = {x['N+S1']:.0f} %: the paper did not use it.")
-            if any(x["keeps"] is None for x in assessed):
-                text.append("(Readings without the S1 and N+S1 cells are not assessed.)")
-            text.append("Stresses shuffled among the particles (last row) show what corrupting the stresses costs. "
-                        "The spec's reading is kept; the paper's S-with-C cells stay listed as differences whose "
-                        "cause these experiments did not find.")
-            out += ["", " ".join(text), ""]
-        else:
-            out += ["*`study_table09_readings` not run yet (`harness run study_table09_readings`).*", ""]
-    # Eqs. 28-29
-    out += ["### Eqs. 28-29: the regression on A", ""] + fit_readings_markdown(results, published)
-    # Tables VII-VIII: unit and origin changes of method 1
-    lines, invariant = [], []
-    rows_m1 = ("method 1", "method 1, unit (um)", "method 1, origin (-1 km)")
-    for scen, geo in (("table07", "uniaxial"), ("table08", "triaxial")):
-        agg = _read_csv(results / scen / "aggregate.csv")
-        if agg is None or "method" not in agg:
-            continue
-        texts, vals, state = [], {}, {}
-        for row in rows_m1:
-            for col in ("no error", "N: stress noise"):
-                sel = agg[(agg["method"] == row) & (agg["error"] == col)]
-                state[(row, col)] = "not run" if not len(sel) else "not optimal"
-                if len(sel) and int(sel["n_replicates"].iloc[0]) > 0:
-                    vals[(row, col)] = 100 * float(sel["f_e_mean"].iloc[0])
-            texts.append(" / ".join(f"{vals[(row, c)]:.3g} %" if (row, c) in vals else state[(row, c)]
-                                    for c in ("no error", "N: stress noise")))
-        lines.append(f"{geo}, f_e with no error / with noise: as given {texts[0]}, in micrometres {texts[1]}, "
-                     f"origin at -1 km {texts[2]}")
-        for r in rows_m1[1:]:
-            for c in ("no error", "N: stress noise"):
-                if (r, c) in vals and ("method 1", c) in vals:
-                    invariant.append(abs(vals[(r, c)] - vals[("method 1", c)]) <= 0.5)
-    if invariant and all(invariant):
-        verdict_text = (f"In the {len(invariant)} pairs where both solves are optimal, the changed row equals the "
-                        f"as-given one to 0.5 percentage point, so the paper's method 1 rows ({_paper_m1(published)}) "
-                        "measure its solver's precision, not the method; the pairs still shown as not optimal are "
-                        "the solver's, not the method's, to settle")
-    elif invariant:
-        verdict_text = (f"{invariant.count(False)} of {len(invariant)} optimal pairs differ by more than 0.5 "
-                        "percentage point: this contradicts the invariance and needs a look")
-    else:
-        verdict_text = ("Until these cells are optimal solves the measurement does not settle it; the paper's "
-                        f"method 1 rows ({_paper_m1(published)}) can only differ from the as-given row through "
-                        "precision")
-    out += ["### Tables VII-VIII: unit change and origin shift", "",
-            "Method 1's constraint K_eq f = 0 includes the force balance, so on its feasible set the moments and "
-            "stress rows about the origin equal those about the particle centres, and a unit change scales its "
-            "objective uniformly: its optimum is exactly invariant. Measured: "
-            + ("; ".join(lines) if lines else "(table07/table08 not regenerated in this design yet)") +
-            f". {verdict_text}. Method 2 does change (the unit and origin reweight its force against its moment "
-            "rows).", ""]
-    # Fig. 7
-    f7 = frame[(frame["table"] == "qualitative") & (frame["row"] == "fig07")]
-    if not f7.empty:
-        out += ["### Fig. 7: the width of the signed errors", "", f7["note"].iloc[0] + ".", ""]
-    return "\n".join(out)

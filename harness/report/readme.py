@@ -11,7 +11,9 @@ import numpy as np
 import pandas as pd
 
 from ..analysis.regression_fit import report_lines as regression_report_lines
-from .published import comparison_markdown, section_frame, summary_markdown, verdict_counts, write_comparison
+from .published import write_comparison
+from .published_markdown import (comparison_markdown, differences_markdown, section_frame, summary_markdown,
+                                 verdict_counts)
 from ..sweep.spec import Scenario, find_scenarios
 
 #: meanings of report columns that are not registered metrics (those come from the registry)
@@ -239,8 +241,6 @@ def _not_optimal_reason(points: pd.DataFrame) -> str:
 
 def published_differences_section(results_dir: Path, comparison: pd.DataFrame) -> str:
     """The write-up of the experiments on the published numbers we do not match."""
-    from .published import differences_markdown
-
     return differences_markdown(results_dir, comparison)
 
 
