@@ -77,6 +77,6 @@ def spreads(ds: Dataset, reading: str) -> dict[str, float]:
 
 
 def evaluate_reading(point: Point) -> PointResult:
-    """Both Table IV spreads of the point's dataset under ``point.inference["reading"]``."""
-    reading = dict(point.inference).get("reading", "spec")
+    """Both Table IV spreads of the point's dataset under ``point.settings["reading"]``."""
+    reading = dict(point.settings).get("reading", "spec")
     return PointResult(metrics=spreads(_load(point.dataset), reading), status="ok")

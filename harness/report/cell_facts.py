@@ -62,6 +62,18 @@ def _kinds(pts: pd.DataFrame) -> dict[str, int]:
             "not optimal": int((~solved).sum())}
 
 
+def _flags(pts: pd.DataFrame, column: str) -> bool | None:
+    """A per-point True/False/empty column over the cell: False if any point is False, True if
+    every tested point is True, None if the column is absent or no point was tested."""
+    if column not in pts:
+        return None
+    tested = pts[column].dropna()
+    if tested.empty:
+        return None
+    values = tested.map(lambda v: str(v).strip().lower() in ("true", "1", "1.0"))
+    return bool(values.all())
+
+
 def _identified_by_count(pts: pd.DataFrame) -> bool | None:
     """Equations (6 balance + 6 stress rows per particle with a stress) >= 3 unknowns per contact:
     necessary for a unique optimum (an upper bound on the unknowns, so a conservative test)."""
@@ -81,14 +93,15 @@ def cell_facts(tidy: pd.DataFrame | None, where: dict[str, str], metric: str, fa
     if pts.empty:
         return CellFacts(source="no points")
     facts = CellFacts(kinds=_kinds(pts))
-    if "certified" in pts:
-        facts.certified, facts.source = bool(pts["certified"].astype(bool).all()), "certified column"
+    certified = _flags(pts, "certified")
+    if certified is not None:
+        facts.certified, facts.source = certified, "certified column"
     elif "chain" in pts:
         facts.certified = all(_steps(c) <= certifying_steps for c in pts["chain"])
         facts.source = "chain: exact stresses, every true contact"
-    if "identified" in pts:
-        facts.identified = bool(pts["identified"].astype(bool).all())
-        facts.source += "; identified column"
+    identified = _flags(pts, "identified")
+    if identified is not None:
+        facts.identified, facts.source = identified, facts.source + "; identified column"
     else:
         facts.identified = _identified_by_count(pts)
         facts.source += "; identified: equations >= 3 per contact"

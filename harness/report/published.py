@@ -141,6 +141,9 @@ def _cell_row(row: Row, cell: pd.Series | None, metric: str, factor: float, miss
         row.note = "; ".join(notes + ["no optimal point"])
         return row
     mean, sd = cell.get(f"{metric}_mean"), cell.get(f"{metric}_sd")
+    per_metric = cell.get(f"{metric}_n")  # how many averaged points have this metric (aggregate.csv)
+    if per_metric is not None and not pd.isna(per_metric):
+        row.n_replicates = int(per_metric)
     row.regenerated = None if mean is None or pd.isna(mean) else float(mean) * factor
     row.regenerated_sd = 0.0 if sd is None or pd.isna(sd) else float(sd) * factor
     zeroed = cell.get("zeroed_fraction_mean")

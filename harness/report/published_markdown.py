@@ -68,6 +68,14 @@ def _excess(rows: pd.DataFrame) -> pd.Series:
     return rows.apply(one, axis=1)
 
 
+def _first_cause(cause: Any) -> str:
+    """The deciding hypothesis's outcome, and how many more were tested on the row."""
+    parts = [c for c in _text(cause).split(" | ") if c]
+    if not parts:
+        return ""
+    return parts[0] + (f" (+{len(parts) - 1} more tested, see `published_comparison.csv`)" if len(parts) > 1 else "")
+
+
 def _class_table(frame: pd.DataFrame) -> list[str]:
     lines = ["| source | " + " | ".join(VERDICTS) + " |", "|---|" + "---|" * len(VERDICTS)]
     for t, v in frame.groupby("table", sort=False)["verdict"]:
@@ -110,13 +118,13 @@ def summary_markdown(frame: pd.DataFrame, results: Path, top: int = 14, per_sour
     # the worst few of each source, so one table's many differences do not hide the others'
     differs = differs.sort_values("excess", ascending=False).groupby("table", sort=False).head(per_source).head(top)
     lines += ["Largest differences (|diff| in units of the agreement band), with the verdict and the outcome of "
-              "each hypothesis tested:", "",
+              "the hypothesis that decided it:", "",
               "| source | row | column | metric | published | regenerated | × band | verdict | cause |",
               "|---|---|---|---|---|---|---|---|---|"]
     for _, r in differs.iterrows():
         lines.append(f"| {r['table']} | {r['row']} | {r['column']} | {r['metric']} | {_num(r['published'])} | "
                      f"{_num(r['regenerated'], r['regenerated_sd'])} | {r['excess']:.1f} | {r['verdict']} | "
-                     f"{_text(r['cause'])} |")
+                     f"{_first_cause(r['cause'])} |")
     return lines + [""]
 
 
