@@ -25,12 +25,11 @@ import shutil
 import socket
 import tempfile
 import time
+import sys
 import tomllib
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
-
-import numpy as np
 
 from .errors import UserError
 
@@ -245,6 +244,9 @@ def jsonable(obj: Any) -> Any:
         return {k: jsonable(v) for k, v in obj.items()}
     if isinstance(obj, (list, tuple)):
         return [jsonable(v) for v in obj]
+    np = sys.modules.get("numpy")  # not imported: no numpy scalar can exist (the CLI starts without it)
+    if np is None:
+        return None if isinstance(obj, float) and not math.isfinite(obj) else obj
     if isinstance(obj, (np.floating, float)):
         return float(obj) if math.isfinite(obj) else None
     if isinstance(obj, np.integer):

@@ -13,7 +13,8 @@ import pandas as pd
 import pytest
 
 from harness.cli.main import build_parser, main
-from harness.cli.dataset import resolve_dataset, shipped_datasets
+from harness.cli.dataset import shipped_datasets
+from harness.io.readers import resolve_dataset
 from harness.dem import runner
 from harness.dem.batch import build_datasets
 from harness.dem.config import DemConfig

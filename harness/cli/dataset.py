@@ -5,11 +5,13 @@ from __future__ import annotations
 import argparse
 import json
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-from ..data.dataset import Dataset
+from ..paths import SHIPPED
 
-from ..io.readers import SHIPPED, read_dataset, resolve_dataset  # noqa: F401 -- resolve_dataset: kept importable here
 from .flags import whole
+if TYPE_CHECKING:
+    from ..data.dataset import Dataset
 
 
 def dataset_info(ds: Dataset) -> dict:
@@ -120,6 +122,8 @@ def _list(args: argparse.Namespace) -> int:
 
 
 def _info(args: argparse.Namespace) -> int:
+    from ..io.readers import read_dataset
+
     info = dataset_info(read_dataset(args.path))
     if args.json:
         print(json.dumps(info, indent=2))

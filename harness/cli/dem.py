@@ -6,9 +6,29 @@ import argparse
 import json
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING, Iterator
 
-from ..dem.config import GEOMETRIES, DemConfig
 from .flags import real, whole
+from ..dem.config import GEOMETRIES
+
+if TYPE_CHECKING:
+    from ..dem.config import DemConfig
+
+
+class _ProtocolNames:
+    """The preparation protocols' names, read from harness.analysis.dem_protocols (pandas, scipy)
+    only when ``dem protocols`` parses or prints its help: `harness --help` stays fast."""
+
+    def _names(self) -> tuple[str, ...]:
+        from ..analysis.dem_protocols import PROTOCOL_NAMES
+
+        return PROTOCOL_NAMES
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._names())
+
+    def __contains__(self, name: object) -> bool:
+        return name in self._names()
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -41,15 +61,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     run.add_argument("--no-progress", action="store_true",
                      help="no progress bar (none either when stderr is not a terminal, e.g. a log file)")
     run.set_defaults(func=_run)
-    from ..analysis.dem_protocols import PROTOCOL_NAMES
-
     prot = dsub.add_parser(
         "protocols", help="compare preparation protocols on Table IV and f_e/theta_e (issue 13)",
         description="Run LIGGGHTS for every (protocol, geometry, seed) at 0.1, 0.5 and 1 MPa (E = 1 GPa, 591 "
         "spheres; cached), measure the Table IV figures, equilibrium and cost of each state and f_e, theta_e "
         "under stress noise x1 at 0.1 MPa, and write the comparison with the paper to --out. The baseline at "
         "seed 1 is read from the shipped datasets (the default config, a deck with the same dynamics).")
-    prot.add_argument("--protocols", nargs="+", choices=PROTOCOL_NAMES, default=list(PROTOCOL_NAMES),
+    prot.add_argument("--protocols", nargs="+", choices=_ProtocolNames(), default=None, metavar="PROTOCOL",
                       help="preparation protocols to compare (default: all)")
     prot.add_argument("--geometries", nargs="+", choices=GEOMETRIES, default=list(GEOMETRIES),
                       help="geometries (default: both)")
@@ -69,6 +87,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def config_from_args(args: argparse.Namespace) -> DemConfig:
+    from ..dem.config import DemConfig
+
     cfg = DemConfig.from_toml(args.config) if args.config else DemConfig()
     changes = {"geometry": args.geometry, "n_particles": args.n_particles,
                "youngs_modulus_pa": args.youngs_modulus, "size_ratio": args.size_ratio,
@@ -121,7 +141,7 @@ def _protocols(args: argparse.Namespace) -> int:
     from ..analysis.dem_protocols import collect, run_study, write_report
     from ..dem.runner import DEFAULT_CACHE
 
-    runs = run_study(args.protocols, args.geometries, args.seeds, cache_dir=args.cache or DEFAULT_CACHE,
+    runs = run_study(args.protocols or list(_ProtocolNames()), args.geometries, args.seeds, cache_dir=args.cache or DEFAULT_CACHE,
                      shipped=SHIPPED, jobs=args.jobs, executor=args.executor, scheduler=args.scheduler,
                      n_procs=args.n_procs, noise_seeds=args.noise_seeds, cached_only=args.cached_only)
     frame = collect(runs)

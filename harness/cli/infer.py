@@ -7,16 +7,16 @@ import json
 import os
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-import numpy as np
-import pandas as pd
-
-from ..data.dataset import Dataset
 from ..errors import UserError
-from ..data.sign_convention import SignConventionError, vanishing_forces_problem
-from ..inference.api import InferenceSettings, infer
-from ..files import jsonable
 from .flags import real, whole
+
+if TYPE_CHECKING:  # imported when the command runs: `harness --help` stays fast
+    import numpy as np
+    import pandas as pd
+
+    from ..data.dataset import Dataset
 
 
 def register(subparsers) -> None:
@@ -51,6 +51,9 @@ def register(subparsers) -> None:
 def forces_table(ds: Dataset, forces_n: np.ndarray) -> pd.DataFrame:
     """One row per contact: ``contact`` (row of contacts.parquet), ``p``, ``q`` (-1 for a wall),
     ``wall`` (its name, empty for a pair) and the force on p by q, ``fx fy fz`` (N)."""
+    import numpy as np
+    import pandas as pd
+
     p, q, walls = ds.contact_bodies()
     return pd.DataFrame({"contact": np.arange(ds.n_contacts), "p": p, "q": q, "wall": walls,
                          "fx": forces_n[:, 0], "fy": forces_n[:, 1], "fz": forces_n[:, 2]})
@@ -71,7 +74,12 @@ def _writable(path: Path) -> Path:
 
 
 def run(args: argparse.Namespace) -> int:
+    import numpy as np
+
     from ..data.perturbations import add_stress_noise
+    from ..data.sign_convention import SignConventionError, vanishing_forces_problem
+    from ..files import jsonable
+    from ..inference.api import InferenceSettings, infer
     from ..io.readers import read_dataset
 
     out = None if args.out is None else _writable(args.out)  # before the solve, not after it

@@ -5,8 +5,8 @@ from __future__ import annotations
 import argparse
 import time
 
-from .dataset import SHIPPED, shipped_datasets
 from .flags import whole
+from ..paths import SHIPPED
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -20,6 +20,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _regenerate(args: argparse.Namespace) -> int:
+    from .dataset import shipped_datasets
     from ..dem.runner import liggghts_available, liggghts_version
 
     started = time.time()

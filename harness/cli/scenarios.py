@@ -8,13 +8,14 @@ import json
 import os
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from ..errors import UserError
-from ..sweep.cache import PointCache, cache_dir
-from ..sweep.overrides import apply_overrides, describe, parse_assignment
-from ..report.regenerate import DEFAULT_RESULTS, DEFAULT_SCENARIOS, run_scenarios
-from ..sweep.spec import Scenario, find_scenarios, load_scenario
 from .flags import real, whole
+from ..paths import DEFAULT_RESULTS, DEFAULT_SCENARIOS
+
+if TYPE_CHECKING:  # the sweep is imported when a command runs: `harness --help` stays fast
+    from ..sweep.spec import Scenario
 
 
 def _results_dir(args) -> Path:
@@ -94,6 +95,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def resolve_scenarios(names: list[str], all_: bool, folder: Path) -> list[Scenario]:
+    from ..sweep.spec import find_scenarios, load_scenario
+
     if all_:
         found = find_scenarios(folder)
         if not found:
@@ -122,6 +125,8 @@ def _close(name: str, known: list[str]) -> str:
 
 def with_overrides(scenarios: list[Scenario], args) -> list[Scenario]:
     """The scenarios with the --set overrides applied (validated against each)."""
+    from ..sweep.overrides import apply_overrides, parse_assignment
+
     assignments = [parse_assignment(a) for a in args.overrides]
     return [apply_overrides(s, assignments) if s.kind == "sweep" else s for s in scenarios]
 
@@ -155,6 +160,9 @@ def execute_run(scenarios: list[Scenario], results_dir: Path, args, *, cache_fol
     """Run the scenarios into results_dir with a progress bar. ``cache_folder``: use this point cache
     instead of the user's (an empty one computes, and so times, every point in this run);
     ``where``: how the message names results_dir (default: its path)."""
+    from ..report.regenerate import run_scenarios
+    from ..sweep.cache import PointCache, cache_dir
+
     folder = cache_folder or (None if args.no_cache else cache_dir(args.cache_dir))
     cache = PointCache(folder)
     progress = _Progress(not args.no_progress)
@@ -304,6 +312,8 @@ def _compare(args) -> int:
     import tempfile
 
     from ..report.compare import compare_results, format_comparison, timing_ratios
+    from ..sweep.overrides import describe, parse_assignment
+    from ..sweep.spec import load_scenario
 
     baseline = args.baseline
     if not baseline.is_dir():

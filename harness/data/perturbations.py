@@ -14,7 +14,6 @@ from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from .conventions import WALL
 from .dataset import Dataset
@@ -75,6 +74,8 @@ def add_virtual_contacts(ds: Dataset, n_r: float, rng: np.random.Generator | Non
     """
     if n_r < 0:
         raise UserError(f"n_r must be >= 0, got {n_r}")
+    from scipy.spatial import cKDTree  # here: scipy.spatial takes 0.1-0.3 s to import
+
     tree = cKDTree(ds.centre_m)
     reach = 2 * ds.radius_m.max() * (1 + n_r / 100)
     pairs = tree.query_pairs(reach, output_type="ndarray")
