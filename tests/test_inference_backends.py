@@ -209,3 +209,23 @@ def test_a_zero_optimum_is_flagged_degenerate(noisy):
     sol = solve_with_fallback(zero_only)
     assert sol.status == "optimal" and sol.degenerate
     assert not solve_with_fallback(pb).degenerate
+
+
+def test_a_problem_beyond_double_precision_stops_the_chain_with_its_reason():
+    """Method 2 after a 1 km origin shift, exact stresses: the objective's rounding error
+    at the force scale is above the tolerance of any gap near the optimum, so the chain
+    stops after the first attempt and says why; unshifted, the same check passes."""
+    from harness.data.perturbations import shift_origin
+    from harness.inference.attempts import rounding_floor, solve_with_fallback, unsolvable
+
+    ds = lattice_packing(5, seed=21, mean_force_n=0.1)
+    here = build_problem(ds, method=2, lam=10.0)
+    moved = build_problem(shift_origin(ds, (-1000.0, -1000.0, -1000.0)), method=2, lam=10.0)
+    assert rounding_floor(here) < 1e-9 < 1e-8 < rounding_floor(moved)
+    assert unsolvable(here, [here.unknowns(ds.force_n)], 1e-8) == ""
+    assert "not solvable in double precision" in unsolvable(moved, [moved.unknowns(ds.force_n)], 1e-8)
+    # x = 0 alone bounds the optimum only by |b|: a tolerance relative to that is reachable
+    assert unsolvable(moved, [], 1e-8) == ""
+    sol = solve_with_fallback(moved, "clarabel")
+    assert sol.status != "optimal" and sol.attempt == "as given", sol.attempts
+    assert len(sol.attempts) == 2 and sol.attempts[-1].startswith("stopped: not solvable"), sol.attempts

@@ -124,6 +124,66 @@ def violation(problem: Problem, x: np.ndarray) -> float:
     return max(v) / max(1.0, float(np.abs(x).max(initial=0.0)))
 
 
+def rounding_floor(problem: Problem) -> float:
+    """The rounding error of the objective (scaled units) at forces of the problem's force
+    scale: eps (lam || |A_eq| u || + || |A_st| u + |b| ||) with u one normal force of 1 per
+    contact, the error of a single rounding per row (a lower estimate: the sums add more).
+    Measured on the 591-sphere packings, method 2: <= 5e-10 as given and after the unit
+    change, 6e-8 to 8e-7 after the 1 km origin shift (lever arms 3e6 particle radii)."""
+    u = np.zeros(problem.n_unknowns)
+    u[problem.first_unknown] = 1.0
+    eps = float(np.finfo(float).eps)
+    lam = 0.0 if problem.lam is None else problem.lam
+    eq = np.linalg.norm(abs(problem.A_eq) @ u)
+    st = np.linalg.norm(abs(problem.A_st) @ u + np.abs(problem.b))
+    return eps * (lam * eq + st)
+
+
+def _feasible_copy(problem: Problem, x: np.ndarray) -> np.ndarray | None:
+    """x made feasible for methods 2 and 3 with exact cones (normal forces clipped at 0,
+    tangential parts shrunk into the cone), x itself if it is feasible, else None."""
+    if not np.all(np.isfinite(x)):
+        return None
+    if violation(problem, x) <= FEASIBLE_VIOLATION:
+        return x
+    if problem.method == 1 or problem.cone != "soc":
+        return None
+    y = x.copy()
+    first = problem.first_unknown
+    y[first] = np.maximum(y[first], 0.0)
+    fr = np.flatnonzero(problem.frictional)
+    f = first[fr]
+    t = np.hypot(y[f + 1], y[f + 2])
+    shrink = np.minimum(1.0, problem.mu[fr] * y[f] / np.maximum(t, np.finfo(float).tiny))
+    y[f + 1] *= shrink
+    y[f + 2] *= shrink
+    return y
+
+
+def unsolvable(problem: Problem, points: list[np.ndarray], tol: float) -> str:
+    """Why no attempt can certify an optimum of ``problem`` in double precision, or "".
+
+    The back-ends stop at a gap below tol x max(1, |objective|) (scaled units). The
+    optimum is at most the objective of any feasible point: of x = 0 and of each of
+    ``points`` made feasible (_feasible_copy). When the objective's rounding error at the
+    problem's force scale (rounding_floor) exceeds tol x max(1, that bound), the gap the
+    back-ends test is below the error of the objective itself: an "optimal" status would
+    certify nothing. Only the literal sum of 2-norms is judged (the form measured)."""
+    if problem.objective != "norm" or problem.norm != 2:
+        return ""
+    scale = problem.force_scale_n * problem.length_scale_m
+    best = problem.objective_value(np.zeros(problem.n_unknowns)) / scale
+    for x in points:
+        y = _feasible_copy(problem, x)
+        if y is not None:
+            best = min(best, problem.objective_value(y) / scale)
+    floor = rounding_floor(problem)
+    if floor <= tol * max(1.0, best):
+        return ""
+    return (f"not solvable in double precision: the objective's rounding error at the force scale, {floor:.1e}, "
+            f"exceeds the tolerance {tol:g} x max(1, {best:.2e}) of a feasible point's objective (scaled units)")
+
+
 def _refuted(problem: Problem, sol: Solution, earlier: list[tuple[str, Solution]], tol: float) -> str:
     """The label of an earlier feasible attempt whose objective beats ``sol``'s by more
     than REFUTE_RELATIVE of it and more than ``tol``, or ""."""
@@ -150,14 +210,18 @@ def solve_with_fallback(
     chain = DEFAULT_CHAIN.get(solver, ()) if chain is None else chain
     tried: list[str] = []
     earlier: list[tuple[str, Solution]] = []
-    sol = None
+    sol, label = None, ""
     seconds = 0.0
-    for attempt in (Attempt("as given"), *chain):
-        sol = run_attempt(problem, solver, options, attempt)
+    tol = float(options.get("tol", DEFAULT_TOL))
+    for i, attempt in enumerate((Attempt("as given"), *chain)):
+        if i and (why := unsolvable(problem, [problem.unknowns(s.forces_n) for _, s in earlier], tol)):
+            tried.append(f"stopped: {why}")
+            break
+        sol, label = run_attempt(problem, solver, options, attempt), attempt.label
         seconds += sol.build_seconds + sol.solve_seconds
         tried.append(f"{attempt.label}: {sol.status}")
         if sol.ok:
-            beaten_by = _refuted(problem, sol, earlier, float(options.get("tol", DEFAULT_TOL)))
+            beaten_by = _refuted(problem, sol, earlier, tol)
             if not beaten_by:
                 break
             # the back-end called optimal a point that a feasible earlier point beats
@@ -171,5 +235,5 @@ def solve_with_fallback(
     degenerate = bool(sol.ok and np.abs(x).max(initial=0.0) <= ZERO_FORCE_SCALED
                       and np.abs(problem.b).max(initial=0.0) > 0)
     # the time of every attempt: a retry is part of the cost of this point
-    return dataclasses.replace(sol, attempt=attempt.label, attempts=tuple(tried),
+    return dataclasses.replace(sol, attempt=label, attempts=tuple(tried),
                                solve_seconds=seconds - sol.build_seconds, degenerate=degenerate)

@@ -209,7 +209,9 @@ def not_optimal_section(scenarios: list[Scenario], results_dir: Path) -> str:
     """Every cell with points whose solve was not optimal, with the status and its reason."""
     out = ["## Points not optimal", "",
            "Each was tried with every attempt of the fallback chain (`harness/inference/attempts.py`: the "
-           "caller's set-up, wider equilibration, block scaling, both, the aux formulation with QDLDL) and is "
+           "caller's set-up, wider equilibration, block scaling, both, the aux formulation with QDLDL), or until "
+           "the chain stopped because the objective's rounding error exceeds the tolerance of any gap at a feasible "
+           "point's objective (`unsolvable` there: no optimum can be certified in double precision), and is "
            "left out of its cell's mean; `tidy.csv` has every point with its `status`.", ""]
     rows = []
     for s in scenarios:
