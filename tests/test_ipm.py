@@ -223,21 +223,21 @@ def test_conjugate_gradients_refine_what_a_single_precision_factor_cannot(packin
 def test_a_sweep_reuses_the_structure_and_reaches_the_cold_optimum(packing):
     exact = packing[0]
     a, b = (build_problem(add_stress_noise(exact, 1.0, np.random.default_rng(k))) for k in (1, 2))
-    ipm_.forget_reusable()
+    cache = ipm_.ReuseCache()
     # one thread, as in a sweep's workers: Pardiso is then deterministic, so the reuse
     # must give the very same forces (on two threads the last digits vary under load)
-    cold = solve(b, "ipm", reuse=False, threads=1)
-    assert not ipm_._REUSABLE
-    solve(a, "ipm", threads=1)
-    ((ops, factor),) = ipm_._REUSABLE.values()
-    warm = solve(b, "ipm", threads=1)  # same matrices, other stresses: operators and analysis reused
-    ((ops_after, factor_after),) = ipm_._REUSABLE.values()
+    cold = solve(b, "ipm", threads=1)  # no cache: nothing kept anywhere
+    solve(a, "ipm", threads=1, cache=cache)
+    ((ops, factor),) = cache.kept()
+    warm = solve(b, "ipm", threads=1, cache=cache)  # same matrices, other stresses: operators and analysis reused
+    ((ops_after, factor_after),) = cache.kept()
     assert factor_after is factor and ops_after.A1 is ops.A1
     np.testing.assert_array_equal(warm.forces_n, cold.forces_n)
-    solve(build_problem(packing[1], method=2), "ipm", threads=1)  # other matrices: built anew
-    ((_, factor_other),) = ipm_._REUSABLE.values()
+    solve(build_problem(packing[1], method=2), "auto", threads=1, cache=cache)  # other matrices: built anew
+    ((_, factor_other),) = cache.kept()
     assert factor_other is not factor
-    ipm_.forget_reusable()
+    # a method-1 problem through "auto" goes to Clarabel, which gets no cache
+    assert solve(build_problem(packing[1], method=1), "auto", cache=cache).solver == "clarabel"
 
 
 def test_a_degenerate_exact_problem_is_solved(monkeypatch):

@@ -6,7 +6,7 @@ import dataclasses
 import logging
 from collections.abc import Mapping
 from dataclasses import asdict, dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -20,6 +20,9 @@ from .optimal_set import examine as examine_optimum
 from .problem import DEFAULT_LAMBDA, Cone, Objective, Problem, build_problem
 from .solution import InferenceError, Solution
 from .attempts import solve_with_fallback
+
+if TYPE_CHECKING:
+    from .solvers.ipm_ import ReuseCache
 
 log = logging.getLogger(__name__)
 
@@ -186,6 +189,7 @@ def infer(
     true_contacts: np.ndarray | None = None,
     require_optimal: bool = True,
     examine: bool = True,
+    solver_cache: ReuseCache | None = None,
 ) -> InferenceResult:
     """Infer the contact forces of ``ds``.
 
@@ -196,7 +200,8 @@ def infer(
     ``examine``: certify the solve against the truth and test whether the optimum pins the
     forces (harness.inference.optimal_set; a solver point that the true forces beat is not
     optimal). Raises InferenceError unless the solve is optimal (``require_optimal=False``
-    returns the result with its status instead).
+    returns the result with its status instead). ``solver_cache``: kept for the next call
+    (harness.inference.solvers.ipm_.ReuseCache: the ipm's operators and factorisation).
     """
     try:
         problem = build_problem(ds, method=settings.method, norm=settings.norm, lam=settings.lam,
@@ -205,7 +210,7 @@ def infer(
     except ValueError as err:
         raise UserError(str(err)) from None
     try:
-        solution = solve_with_fallback(problem, settings.solver, solve_settings(settings))
+        solution = solve_with_fallback(problem, settings.solver, solve_settings(settings), cache=solver_cache)
     except ValueError as err:
         raise UserError(f"{settings.solver}: {err}") from None
     log.info("inference: %s after %d iterations, %.3f s", solution.status, solution.iterations,

@@ -21,7 +21,7 @@ from __future__ import annotations
 import dataclasses
 import logging
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -30,6 +30,9 @@ from .solution import Solution
 from .solvers import DEFAULT_SOLVER, get_solver
 from .solvers.auto import COMMON_OPTIONS, choose
 from .solvers.common import pyramid_rows
+
+if TYPE_CHECKING:
+    from .solvers.ipm_ import ReuseCache
 
 log = logging.getLogger(__name__)
 
@@ -76,14 +79,17 @@ DEFAULT_CHAIN: dict[str, tuple[Attempt, ...]] = {
 }
 
 
-def run_attempt(problem: Problem, solver: str, options: dict[str, Any], attempt: Attempt) -> Solution:
-    """One attempt; objective and residual norms always those of the original ``problem``."""
+def run_attempt(problem: Problem, solver: str, options: dict[str, Any], attempt: Attempt,
+                cache: ReuseCache | None = None) -> Solution:
+    """One attempt; objective and residual norms always those of the original ``problem``.
+    ``cache`` goes to the structured interior point ("ipm", or "auto" choosing it)."""
     if attempt.solver is not None and attempt.solver != solver:
         options = {k: v for k, v in options.items() if k in COMMON_OPTIONS}
         solver = attempt.solver
     solve = get_solver(solver)
     target = problem.block_scaled() if attempt.block_scaled else problem
-    sol = solve(target, **{**options, **attempt.options})
+    kept = {"cache": cache} if cache is not None and solver in ("ipm", "auto") else {}
+    sol = solve(target, **{**options, **attempt.options}, **kept)
     if attempt.block_scaled:
         x = problem.unknowns(sol.forces_n)
         sol = dataclasses.replace(sol, objective=problem.objective_value(x),
@@ -200,10 +206,13 @@ def solve_with_fallback(
     solver: str = DEFAULT_SOLVER,
     options: dict[str, Any] | None = None,
     chain: tuple[Attempt, ...] | None = None,
+    *,
+    cache: ReuseCache | None = None,
 ) -> Solution:
     """Solve with the caller's set-up, then each attempt of ``chain`` (default: the
-    back-end's DEFAULT_CHAIN entry) until one is optimal. ``solve_seconds`` of the result
-    covers every attempt (its ``build_seconds`` the last one's)."""
+    back-end's DEFAULT_CHAIN entry) until one is optimal, or until ``unsolvable`` says no
+    attempt can certify an optimum. ``solve_seconds`` of the result covers every attempt
+    (its ``build_seconds`` the last one's); ``cache``: the ipm's (ipm_.ReuseCache)."""
     options = dict(options or {})
     if solver == "auto":
         solver = choose(problem, options)
@@ -217,7 +226,7 @@ def solve_with_fallback(
         if i and (why := unsolvable(problem, [problem.unknowns(s.forces_n) for _, s in earlier], tol)):
             tried.append(f"stopped: {why}")
             break
-        sol, label = run_attempt(problem, solver, options, attempt), attempt.label
+        sol, label = run_attempt(problem, solver, options, attempt, cache), attempt.label
         seconds += sol.build_seconds + sol.solve_seconds
         tried.append(f"{attempt.label}: {sol.status}")
         if sol.ok:

@@ -26,7 +26,7 @@ from harness.data.dataset import Dataset
 from harness.errors import UserError
 from harness.inference import InferenceSettings, Problem, build_problem, solve
 from harness.inference.api import solve_settings
-from harness.inference.solvers import cvxpy_, ipm_
+from harness.inference.solvers import cvxpy_
 from harness.mechanics.operators import build_operators
 from harness.data.perturbations import add_stress_noise
 
@@ -129,25 +129,16 @@ CVXPY: dict[str, tuple[str, dict[str, Any]]] = {
 }
 
 
-def _cold(fn: Callable) -> Callable:
-    """``fn`` after dropping what the ipm keeps from its last solve: each timed solve
-    starts cold, as the CVXPY peers (which rebuild their model) do."""
-    def cold(*args, **kw):
-        ipm_.forget_reusable()
-        return fn(*args, **kw)
-    return cold
-
-
 def timed_setups(exact: Dataset, noisy: Dataset, name: str = "") -> dict[str, Callable[[], float]]:
     """name -> a call that solves the benchmark problem and returns its objective (N m)."""
     problem = build_problem(noisy)
     out: dict[str, Callable[[], float]] = {}
     for name, (solver, kw) in OURS.items():
-        out[name] = lambda solver=solver, kw=kw: _cold(solve)(problem, solver, **kw).require_optimal().objective
+        out[name] = lambda solver=solver, kw=kw: solve(problem, solver, **kw).require_optimal().objective
     cand = candidate_settings()
     if cand is not None:
         cp_problem = settings_problem(noisy, cand)
-        out["candidate"] = lambda: _cold(solve)(cp_problem, cand.solver,
+        out["candidate"] = lambda: solve(cp_problem, cand.solver,
                                          **solve_settings(cand)).require_optimal().objective
     for name, (model, kw) in CVXPY.items():
         if model == "global":

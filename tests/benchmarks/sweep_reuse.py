@@ -40,12 +40,10 @@ def main(argv=None) -> None:
     forces = {}
     for _ in range(args.rounds):
         for mode in ("cold", "warm"):
-            ipm_.forget_reusable()
+            cache = ipm_.ReuseCache() if mode == "warm" else None
             t0 = time.perf_counter()
             for k, pb in enumerate(problems):
-                if mode == "cold":
-                    ipm_.forget_reusable()
-                forces[mode, k] = solve(pb, "ipm").require_optimal().forces_n
+                forces[mode, k] = solve(pb, "ipm", cache=cache).require_optimal().forces_n
             best[mode] = min(best[mode], time.perf_counter() - t0)
     difference = max(float(np.abs(forces["cold", k] - forces["warm", k]).max() / np.abs(forces["cold", k]).mean())
                      for k in range(args.draws))

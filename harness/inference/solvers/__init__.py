@@ -28,6 +28,15 @@ REGISTRY: dict[str, tuple[str, str]] = {
 }
 #: the back-end used when none is named
 DEFAULT_SOLVER = "auto"
+#: the problem forms a built-in back-end solves, declared at registration (capability
+#: ``forms``): Problem field -> the values it takes, with why the others are refused; a
+#: back-end absent here takes every form
+FORMS: dict[str, dict[str, tuple[tuple, str]]] = {
+    "ipm": {"method": ((2, 3), "method 1 (equilibrium as a hard constraint)"),
+            "objective": (("norm",), "the squared objective"),
+            "norm": ((2,), "1-norms (j = 1)"),
+            "cone": (("soc",), "the pyramid friction constraint")},
+}
 
 
 class SolverNotAvailable(UserError, ImportError):
@@ -65,7 +74,7 @@ def _register_builtins() -> None:
             SOLVERS.mark_broken(name, "built-in", f"needs the {package!r} package: pip install {package}")
             continue
         SOLVERS.register(name, _Backend(module), version=importlib.metadata.version(package), package=package,
-                         origin="built-in", description=f"{name} back-end ({module})")
+                         origin="built-in", description=f"{name} back-end ({module})", forms=FORMS.get(name))
 
 
 def get_solver(name: str) -> Callable[..., Solution]:
@@ -74,6 +83,16 @@ def get_solver(name: str) -> Callable[..., Solution]:
         return SOLVERS.get(name).obj
     except (NotRegistered, RegistrationError) as err:
         raise SolverNotAvailable(str(err)) from None
+
+
+def unsupported(name: str, problem: Problem) -> str:
+    """Why back-end ``name`` does not solve ``problem``'s form, from the ``forms`` it declared
+    at registration ("" when it does, or when it declared none)."""
+    forms = SOLVERS.get(name).capabilities.get("forms") or {}
+    for field, (allowed, why) in forms.items():
+        if getattr(problem, field) not in allowed:
+            return why
+    return ""
 
 
 def available_solvers() -> list[str]:

@@ -2,7 +2,8 @@
 solvers.ipm_) for the forms it solves (methods 2 and 3 with 2-norms and exact cones) when
 MKL is installed, Clarabel for every other form, and Clarabel whenever a back-end option
 is given that the ipm does not take (e.g. ``linear_solver``): an option of one back-end
-names that back-end. Both reach the same optimum (tests/test_inference_backends.py); the
+names that back-end. Which forms the ipm solves is what it declares at registration
+(harness.inference.solvers.FORMS). A ``cache`` (ipm_.ReuseCache) goes to the ipm only. Both reach the same optimum (tests/test_inference_backends.py); the
 ipm is the faster from 591 spheres up (results/inference_scaling/).
 """
 
@@ -14,9 +15,10 @@ from typing import Any
 
 from ..problem import Problem
 from ..solution import Solution
+from . import unsupported
 from .clarabel_ import solve as clarabel_solve
+from .ipm_ import ReuseCache
 from .ipm_ import solve as ipm_solve
-from .ipm_ import supports as ipm_supports
 from .mkl import mkl_available
 
 #: keywords every back-end takes
@@ -25,16 +27,18 @@ COMMON_OPTIONS = ("tol", "max_iter", "time_limit", "verbose")
 
 @functools.lru_cache(maxsize=1)
 def _ipm_options() -> frozenset[str]:
-    return frozenset(inspect.signature(ipm_solve).parameters) - {"problem"}
+    return frozenset(inspect.signature(ipm_solve).parameters) - {"problem", "cache"}
 
 
 def choose(problem: Problem, options: dict[str, Any] | None = None) -> str:
     """The back-end "auto" uses for ``problem`` with these options: "ipm" or "clarabel"."""
-    if ipm_supports(problem) or not mkl_available():
+    if unsupported("ipm", problem) or not mkl_available():
         return "clarabel"
     return "ipm" if set(options or ()) <= _ipm_options() else "clarabel"
 
 
-def solve(problem: Problem, **options) -> Solution:
+def solve(problem: Problem, *, cache: ReuseCache | None = None, **options) -> Solution:
     """Solve with the back-end ``choose`` names."""
-    return (ipm_solve if choose(problem, options) == "ipm" else clarabel_solve)(problem, **options)
+    if choose(problem, options) == "ipm":
+        return ipm_solve(problem, cache=cache, **options)
+    return clarabel_solve(problem, **options)

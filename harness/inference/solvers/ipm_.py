@@ -90,14 +90,11 @@ LARGE_UNKNOWNS = 20_000
 
 
 def supports(problem: Problem) -> str:
-    """Why this back-end cannot solve ``problem`` ("" when it can)."""
-    if problem.method == 1:
-        return "method 1 (equilibrium as a hard constraint)"
-    if problem.objective != "norm" or problem.norm != 2:
-        return f"the {problem.objective} objective with j = {problem.norm}"
-    if problem.cone != "soc":
-        return f"the {problem.cone} friction constraint"
-    return ""
+    """Why this back-end cannot solve ``problem`` ("" when it can): the forms it declares
+    at registration (harness.inference.solvers.FORMS)."""
+    from . import unsupported
+
+    return unsupported("ipm", problem)
 
 
 class _Layout:
@@ -401,9 +398,30 @@ def _initial_point(ops: _Operators, factor: PardisoCholesky):
     return z, s, y
 
 
-#: the operators and factor of the last problem solved, keyed by (fingerprint of its
-#: matrices, threads, precision); taken out while in use
-_REUSABLE: dict[tuple, tuple[_Operators, PardisoCholesky]] = {}
+class ReuseCache:
+    """The operators and the symbolic factorisation of the last problem solved, for the next
+    solve of a problem with the same matrices (a sweep's noise draws: only lambda and the
+    stresses differ). The caller owns it and passes it to every solve that may share
+    them (as CVXPY's ``solver_cache``); one problem's structure is kept at a time (its
+    factor's memory stays allocated)."""
+
+    def __init__(self) -> None:
+        self._kept: dict[tuple, tuple[_Operators, PardisoCholesky]] = {}
+
+    def take(self, key: tuple) -> tuple[_Operators | None, PardisoCholesky | None]:
+        """The kept (operators, factor) for ``key``, removed while in use, or (None, None)."""
+        return self._kept.pop(key, (None, None))
+
+    def keep(self, key: tuple, ops: _Operators, factor: PardisoCholesky) -> None:
+        self._kept.clear()
+        self._kept[key] = (ops, factor)
+
+    def kept(self) -> list[tuple[_Operators, PardisoCholesky]]:
+        """What is kept now (at most one pair)."""
+        return list(self._kept.values())
+
+    def clear(self) -> None:
+        self._kept.clear()
 
 
 def _fingerprint(problem: Problem) -> str:
@@ -418,11 +436,6 @@ def _fingerprint(problem: Problem) -> str:
     for part in (problem.first_unknown, problem.frictional, problem.mu):
         h.update(np.ascontiguousarray(part).tobytes())
     return h.hexdigest()
-
-
-def forget_reusable() -> None:
-    """Drop the kept operators and factor (timings of a cold solve)."""
-    _REUSABLE.clear()
 
 
 @functools.lru_cache(maxsize=1)
@@ -446,67 +459,76 @@ def _solver_environment(fn):
     return wrapper
 
 
-@_solver_environment
-def solve(
-    problem: Problem,
-    *,
-    tol: float = 1e-8,
-    max_iter: int = 100,
-    time_limit: float | None = None,
-    step_fraction: float = 0.95,
-    regularization: float = 1e-16,
-    threads: int | None = None,
-    precision: str | None = None,
-    correctors: int = 1,
-    reuse: bool = True,
-    verbose: bool = False,
-) -> Solution:
-    """Solve the literal Eq. 12 (see the module docstring). ``tol``: relative duality gap
-    and feasibility (Clarabel's criteria); ``threads``: Pardiso's threads (None or 0: MKL's
-    default, every core, or MKL_NUM_THREADS, which a sweep's process pool sets to 1 per
-    worker; measured on the idle machine, 2 threads took 0.31 s on the 591-sphere
-    problem against 0.37 s for 1); ``precision`` "mixed": factor in single
-    precision, refined in double (by conjugate gradients once plain refinement stalls),
-    until the refinement no longer reaches REFINE_TOL or costs more than a double
-    factorisation, then in double; "double" throughout; None: "mixed" from
-    LARGE_UNKNOWNS unknowns, else "double"; ``correctors``: most repeated correctors
-    per iteration (tried when the step is shorter than CORRECTOR_BELOW); ``reuse``: below
-    LARGE_UNKNOWNS unknowns, keep the operators and the symbolic factorisation for
-    the next solve of a problem with the same matrices (a sweep's noise draws: only
-    lambda and the stresses differ). ValueError for a problem form this back-end does
-    not solve."""
-    why = supports(problem)
-    if why:
-        raise ValueError(f"the ipm back-end does not solve {why}; use clarabel")
-    if precision not in (None, "double", "mixed"):
-        raise ValueError(f"precision must be 'double' or 'mixed', not {precision!r}")
-    t0 = time.perf_counter()
-    small = problem.n_unknowns < LARGE_UNKNOWNS
-    threads = threads or 0
-    precision = precision or ("double" if small else "mixed")
-    key = (_fingerprint(problem), threads, precision) if reuse and small else None
-    ops, factor = _REUSABLE.pop(key, (None, None))
-    if ops is None:
-        ops = _Operators(problem, threads)
-        factor = PardisoCholesky(ops.pattern, threads=threads, single=precision == "mixed")
-    else:
-        ops = ops.for_problem(problem)
-    switched_at = None
+@dataclass
+class _Iterate:
+    """Where the iterations stopped: status, iterations, the point (z, s, y), the last
+    residuals and step, and the factor in use (single precision may have given way)."""
+
+    status: str
+    it: int
+    z: np.ndarray
+    pres: float
+    dres: float
+    factor: PardisoCholesky
+    switched_at: int | None
+
+
+def _residuals(ops: _Operators, z: np.ndarray, s: np.ndarray, y: np.ndarray):
+    """(rx, rz, pres, dres, gap, pcost, dcost) at (z, s, y): the residuals of G' y + c = 0
+    and G z + s = h, relative as Clarabel measures them, and the duality gap s'y."""
+    c, h = ops.c, ops.h
+    Gz, GTy = ops.G(z), ops.GT(y)
+    rz, rx = Gz + s - h, GTy + c
+    pcost, dcost = float(c @ z), float(-h @ y)
+    gap = float(s @ y)
+    pres = float(np.abs(rz).max()) / max(1.0, float(np.abs(h).max() + np.abs(z).max() + np.abs(s).max()))
+    dres = float(np.abs(rx).max()) / max(1.0, float(np.abs(c).max() + np.abs(GTy).max()))
+    return rx, rz, pres, dres, gap, pcost, dcost
+
+
+def _direction(ops: _Operators, newton: _Newton, W: _Scaling, lam: np.ndarray, lam2: np.ndarray,
+               rx: np.ndarray, rz: np.ndarray, affine, gap: float, s: np.ndarray, y: np.ndarray,
+               correctors: int):
+    """(dz, ds, dy, step, sigma): Mehrotra's combined direction from the affine one, then up
+    to ``correctors`` repeated correctors while the step is short and grows."""
+    lay = ops.lay
+    dz_a, ds_a, dy_a = affine
+    alpha_a = min(1.0, lay.step(s, ds_a), lay.step(y, dy_a))
+    mu = gap / lay.degree
+    # Mehrotra's centring from the affine step's gap ((1 - alpha_a)^3 measured no better)
+    sigma = max(0.0, min(1.0, float((s + alpha_a * ds_a) @ (y + alpha_a * dy_a)) / gap)) ** 3
+    # corrector: centring and the second-order term
+    cross = lay.prod(W.apply(ds_a, True), W.apply(dy_a))
+    bs = -lam2 - cross + sigma * mu * lay.e
+    dz, ds, dy = newton.solve(lam, -(1 - sigma) * rx, -(1 - sigma) * rz, bs)
+    step = min(lay.step(s, ds), lay.step(y, dy))
+    for _ in range(correctors if step < CORRECTOR_BELOW else 0):
+        # repeated corrector (Carpenter, Lustig, Mulvey and Shanno 1993): the
+        # second-order term of the last direction, kept while the step grows
+        cross = lay.prod(W.apply(ds, True), W.apply(dy))
+        bs = -lam2 - cross + sigma * mu * lay.e
+        d = newton.solve(lam, -(1 - sigma) * rx, -(1 - sigma) * rz, bs)
+        longer = min(lay.step(s, d[1]), lay.step(y, d[2]))
+        if not longer > step:
+            break
+        (dz, ds, dy), step = d, longer
+    return dz, ds, dy, step, sigma
+
+
+def _iterate(ops: _Operators, factor: PardisoCholesky, *, tol: float, max_iter: int,
+             time_limit: float | None, step_fraction: float, regularization: float,
+             threads: int, correctors: int, verbose: bool) -> _Iterate:
+    """The predictor-corrector iterations from CVXOPT's initial point (see solve)."""
+    lay = ops.lay
     t1 = time.perf_counter()
-    lay, c, h = ops.lay, ops.c, ops.h
-    status, it = "max_iter", 0
+    status, it, switched_at = "max_iter", 0, None
     z, s, y = _initial_point(ops, factor)
     double_next = False
     pres = dres = np.inf
     alpha = sigma = 0.0
     try:
         for it in range(max_iter + 1):
-            Gz, GTy = ops.G(z), ops.GT(y)
-            rz, rx = Gz + s - h, GTy + c
-            pcost, dcost = float(c @ z), float(-h @ y)
-            gap = float(s @ y)
-            pres = float(np.abs(rz).max()) / max(1.0, float(np.abs(h).max() + np.abs(z).max() + np.abs(s).max()))
-            dres = float(np.abs(rx).max()) / max(1.0, float(np.abs(c).max() + np.abs(GTy).max()))
+            rx, rz, pres, dres, gap, pcost, dcost = _residuals(ops, z, s, y)
             gap_abs = abs(pcost - dcost)
             gap_rel = gap_abs / max(1.0, min(abs(pcost), abs(dcost)))
             if verbose:
@@ -521,32 +543,14 @@ def solve(
                 break
             W = _Scaling.of(lay, s, y)
             lam = W.apply(y)
-            mu = gap / lay.degree
             lam2 = lay.prod(lam, lam)
             single = factor.single
             if single and double_next:
                 factor = PardisoCholesky(ops.pattern, threads=threads)
-            factor, newton, (dz_a, ds_a, dy_a) = _predictor(ops, factor, W, regularization, lam, rx, rz, lam2)
+            factor, newton, affine = _predictor(ops, factor, W, regularization, lam, rx, rz, lam2)
             if single and not factor.single:
                 switched_at = it  # double from now on
-            alpha_a = min(1.0, lay.step(s, ds_a), lay.step(y, dy_a))
-            # Mehrotra's centring from the affine step's gap ((1 - alpha_a)^3 measured no better)
-            sigma = max(0.0, min(1.0, float((s + alpha_a * ds_a) @ (y + alpha_a * dy_a)) / gap)) ** 3
-            # corrector: centring and the second-order term
-            cross = lay.prod(W.apply(ds_a, True), W.apply(dy_a))
-            bs = -lam2 - cross + sigma * mu * lay.e
-            dz, ds, dy = newton.solve(lam, -(1 - sigma) * rx, -(1 - sigma) * rz, bs)
-            step = min(lay.step(s, ds), lay.step(y, dy))
-            for _ in range(correctors if step < CORRECTOR_BELOW else 0):
-                # repeated corrector (Carpenter, Lustig, Mulvey and Shanno 1993): the
-                # second-order term of the last direction, kept while the step grows
-                cross = lay.prod(W.apply(ds, True), W.apply(dy))
-                bs = -lam2 - cross + sigma * mu * lay.e
-                d = newton.solve(lam, -(1 - sigma) * rx, -(1 - sigma) * rz, bs)
-                longer = min(lay.step(s, d[1]), lay.step(y, d[2]))
-                if not longer > step:
-                    break
-                (dz, ds, dy), step = d, longer
+            dz, ds, dy, step, sigma = _direction(ops, newton, W, lam, lam2, rx, rz, affine, gap, s, y, correctors)
             alpha = min(1.0, step_fraction * step)
             if verbose:
                 print(f"    Newton residual {newton.residual:.1e}, {newton.cg_steps} CG steps")
@@ -559,21 +563,73 @@ def solve(
     except (PardisoError, np.linalg.LinAlgError, FloatingPointError) as err:
         log.debug("ipm: %s", err)
         status = "numerical_error"
+    return _Iterate(status, it, z, pres, dres, factor, switched_at)
+
+
+@_solver_environment
+def solve(
+    problem: Problem,
+    *,
+    tol: float = 1e-8,
+    max_iter: int = 100,
+    time_limit: float | None = None,
+    step_fraction: float = 0.95,
+    regularization: float = 1e-16,
+    threads: int | None = None,
+    precision: str | None = None,
+    correctors: int = 1,
+    cache: ReuseCache | None = None,
+    verbose: bool = False,
+) -> Solution:
+    """Solve the literal Eq. 12 (see the module docstring). ``tol``: relative duality gap
+    and feasibility (Clarabel's criteria); ``threads``: Pardiso's threads (None or 0: MKL's
+    default, every core, or MKL_NUM_THREADS, which a sweep's process pool sets to 1 per
+    worker; measured on the idle machine, 2 threads took 0.31 s on the 591-sphere
+    problem against 0.37 s for 1); ``precision`` "mixed": factor in single
+    precision, refined in double (by conjugate gradients once plain refinement stalls),
+    until the refinement no longer reaches REFINE_TOL or costs more than a double
+    factorisation, then in double; "double" throughout; None: "mixed" from
+    LARGE_UNKNOWNS unknowns, else "double"; ``correctors``: most repeated correctors
+    per iteration (tried when the step is shorter than CORRECTOR_BELOW); ``cache``: below
+    LARGE_UNKNOWNS unknowns, take the operators and the symbolic factorisation from it
+    when they fit this problem's matrices and keep this problem's there (None: nothing
+    kept). ValueError for a problem form this back-end does not solve."""
+    why = supports(problem)
+    if why:
+        raise ValueError(f"the ipm back-end does not solve {why}; use clarabel")
+    if precision not in (None, "double", "mixed"):
+        raise ValueError(f"precision must be 'double' or 'mixed', not {precision!r}")
+    t0 = time.perf_counter()
+    small = problem.n_unknowns < LARGE_UNKNOWNS
+    threads = threads or 0
+    precision = precision or ("double" if small else "mixed")
+    key = (_fingerprint(problem), threads, precision) if cache is not None and small else None
+    ops, factor = cache.take(key) if key is not None else (None, None)
+    if ops is None:
+        ops = _Operators(problem, threads)
+        factor = PardisoCholesky(ops.pattern, threads=threads, single=precision == "mixed")
+    else:
+        ops = ops.for_problem(problem)
+    t1 = time.perf_counter()
+    run = _iterate(ops, factor, tol=tol, max_iter=max_iter, time_limit=time_limit, step_fraction=step_fraction,
+                   regularization=regularization, threads=threads, correctors=correctors, verbose=verbose)
     t2 = time.perf_counter()
-    if key is not None and factor.single == (precision == "mixed"):
-        _REUSABLE.clear()  # one problem's structure kept: its factor's memory stays allocated
-        _REUSABLE[key] = (ops, factor)
-    x = z[: ops.n] if np.all(np.isfinite(z)) else None
-    log.debug("ipm: %s in %d iterations, %.3f s", status, it, t2 - t1)
+    if key is not None and run.factor.single == (precision == "mixed"):
+        cache.keep(key, ops, run.factor)
+    x = run.z[: ops.n] if np.all(np.isfinite(run.z)) else None
+    log.debug("ipm: %s in %d iterations, %.3f s", run.status, run.it, t2 - t1)
     return Solution.from_unknowns(
-        problem, x, native_status=status, status_map=_STATUS, iterations=it,
-        primal_residual=pres, dual_residual=dres, build_seconds=t1 - t0, solve_seconds=t2 - t1,
+        problem, x, native_status=run.status, status_map=_STATUS, iterations=run.it,
+        primal_residual=run.pres, dual_residual=run.dres, build_seconds=t1 - t0, solve_seconds=t2 - t1,
         solver="ipm", solver_version=f"harness ipm, MKL Pardiso {_mkl_version()}",
-        formulation=f"normal equations, {factor.factor_nnz} in the factor, "
-                    f"{factor.factor_mflop} Mflop per factorisation"
-                    + ("" if precision == "double" else
-                       f", single precision until iteration {switched_at}" if switched_at is not None
-                       else ", single precision throughout"))
+        formulation=_formulation(run.factor, precision, run.switched_at))
+
+
+def _formulation(factor: PardisoCholesky, precision: str, switched_at: int | None) -> str:
+    return (f"normal equations, {factor.factor_nnz} in the factor, {factor.factor_mflop} Mflop per factorisation"
+            + ("" if precision == "double" else
+               f", single precision until iteration {switched_at}" if switched_at is not None
+               else ", single precision throughout"))
 
 
 def _mkl_version() -> str:
