@@ -206,14 +206,16 @@ def test_a_cell_leaving_the_exact_level_moves_whatever_the_floor(tmp_path):
 def test_count_columns_do_not_name_the_cell(tmp_path):
     """A cell whose kinds changed (one replicate degenerate now) is the same cell, with fewer averaged."""
     _write(tmp_path / "b", _frame(0.1, 0.01).assign(n_replicates=3, n_optimal=3, n_degenerate=0, mixed_kinds=False,
-                                                    f_e_n=3, excluded=""))
+                                                    f_e_n=3, excluded="", exact_f_e=1e-12, n_exact=3))
     _write(tmp_path / "f", _frame(0.1, 0.01).assign(n_replicates=2, n_optimal=3, n_degenerate=1, mixed_kinds=True,
-                                                    f_e_n=2, excluded="1 of 3 f ≡ 0"))
+                                                    f_e_n=2, excluded="1 of 3 f ≡ 0", exact_f_e=2e-12, n_exact=2))
     cmp = compare_results(tmp_path / "b", tmp_path / "f", ["s"])
     assert cmp.n_cells == 1 and not cmp.moves and cmp.regression
     assert cmp.missing == ["s: [x=1.0, dataset=d] 1 replicate(s) with every force zero in the fresh results, 0 in the "
                            "baseline"]  # the averaged replicate's mean did not move: the kind did
     assert not compare_results(tmp_path / "f", tmp_path / "b", ["s"]).regression
+    _write(tmp_path / "old", _frame(0.1, 0.01).assign(n_replicates=3))  # written before the kinds were counted
+    assert not compare_results(tmp_path / "old", tmp_path / "f", ["s"]).regression
 
 
 def test_missing_cells_and_metrics_are_regressions(tmp_path):

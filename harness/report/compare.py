@@ -134,9 +134,13 @@ class Comparison:
 
 
 def _keys(frame: pd.DataFrame) -> list[str]:
-    """The columns that name a cell: not a statistic, not a count of its points by kind."""
-    counts = set(CELL_COLUMNS) | {f"{c[:-5]}_n" for c in frame.columns if c.endswith("_mean")}
-    return [c for c in frame.columns if not c.endswith(_STATS) and c not in counts]
+    """The columns that name a cell: the sweep axes and the dataset's, which aggregate.csv puts
+    before its counts (CELL_COLUMNS, from n_replicates on); what follows (statistics, counts,
+    the optimum's columns such as exact_f_e) describes the cell."""
+    cols = list(frame.columns)
+    if "n_replicates" in cols:
+        return cols[:cols.index("n_replicates")]
+    return [c for c in cols if not c.endswith(_STATS) and c not in CELL_COLUMNS]
 
 
 def metrics_of(frame: pd.DataFrame) -> list[str]:
@@ -188,7 +192,7 @@ def _cells(name: str, base: pd.DataFrame, fresh: pd.DataFrame, metrics: list[str
         if n_fresh < n_base:  # failed (or non-optimal) points left the fresh means
             missing.append(f"{name}: [{label}] {n_fresh} of {n_base} optimal replicates in the fresh results")
         d_base, d_fresh = (int(r.get("n_degenerate", 0) or 0) for r in (row, frow))
-        if d_fresh > d_base:  # more optima collapsed to f = 0: they left the fresh means, which may not move
+        if "n_degenerate" in row.index and d_fresh > d_base:  # (a baseline from before the count: no test)  # more optima collapsed to f = 0: they left the fresh means, which may not move
             missing.append(f"{name}: [{label}] {d_fresh} replicate(s) with every force zero in the fresh results, "
                            f"{d_base} in the baseline")
         absent = [m for m in metrics if f"{m}_mean" in row.index and f"{m}_mean" not in frow.index]
