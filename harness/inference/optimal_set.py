@@ -151,17 +151,28 @@ def full_column_rank(problem: Problem) -> bool:
     return bool(low - shift > RANK_RELATIVE * top)
 
 
-def least_norm_selection(problem: Problem, optimum: float, tol: float) -> np.ndarray | None:
+def least_norm_selection(problem: Problem, optimum: float, tol: float,
+                         x_opt: np.ndarray | None = None) -> np.ndarray | None:
     """Scaled unknowns of the least-norm point of the optimal set {x feasible, objective <=
     optimum + margin}, or None when no solve reaches it.
 
-    First the regularised problem min objective(x) + eps |x|^2 (Clarabel): when its
-    minimiser x* is optimal (objective within the margin), every y of the optimal set has
-    |y| >= |x*| (compare the regularised objectives), so x* is the least-norm point; at a
-    zero optimum the penalty is exact for any small eps (the objective grows linearly away
-    from the face). eps shrinks by 100 until that holds (REGULARISATIONS). Failing that,
-    the definition itself: min |x|^2 with the objective bounded (slower: the set is thin)."""
+    For j = 2 (sum of norms or squared), given an optimal point ``x_opt``: every optimal
+    point has the same residuals (the squared objective is strictly convex in them; a sum of
+    2-norms could only trade them along their own rays, and at a zero optimum they vanish),
+    so the optimal set is the slice {x feasible : A x = A x_opt}, and its least-norm point
+    is an equality-constrained QP that an interior point solves in the usual ~20 iterations.
+    Otherwise (j = 1, or that solve failing) the regularised problem min objective(x) +
+    eps |x|^2 (Clarabel): when its minimiser x* is optimal (objective within the margin),
+    every y of the optimal set has |y| >= |x*| (compare the regularised objectives), so x*
+    is the least-norm point; at a zero optimum the penalty is exact for any small eps (the
+    objective grows linearly away from the face); eps shrinks by 100 until that holds
+    (REGULARISATIONS). Failing that, the definition itself: min |x|^2 with the objective
+    bounded (slow: the set is thin)."""
     bound = optimum + margin(problem, optimum, tol)
+    if x_opt is not None and problem.norm == 2:
+        x = _clarabel_selection(problem, slice_through=x_opt)
+        if x is not None and problem.objective_value(x) <= bound:
+            return x
     for eps in REGULARISATIONS:
         x = _clarabel_selection(problem, regularisation=eps)
         if x is not None and problem.objective_value(x) <= bound:
@@ -169,10 +180,11 @@ def least_norm_selection(problem: Problem, optimum: float, tol: float) -> np.nda
     return _clarabel_selection(problem, bound=bound)
 
 
-def _clarabel_selection(problem: Problem, *, regularisation: float | None = None,
-                        bound: float | None = None) -> np.ndarray | None:
-    """min objective + regularisation |x|^2 / n_c (``regularisation``), or min |x|^2 subject to
-    objective <= bound (physical units, ``bound``), over the feasible set; scaled unknowns."""
+def _clarabel_selection(problem: Problem, *, regularisation: float | None = None, bound: float | None = None,
+                        slice_through: np.ndarray | None = None) -> np.ndarray | None:
+    """Over the feasible set: min objective + regularisation |x|^2 / n_c (``regularisation``),
+    min |x|^2 subject to objective <= bound (physical units, ``bound``), or min |x|^2 subject
+    to A_eq x = A_eq x0 and A_st x = A_st x0 (``slice_through`` = x0); scaled unknowns."""
     import clarabel
 
     scale = problem.force_scale_n * problem.length_scale_m
@@ -182,7 +194,9 @@ def _clarabel_selection(problem: Problem, *, regularisation: float | None = None
     m1, m2 = A1.shape[0], A2.shape[0]
     lam = 0.0 if problem.lam is None else problem.lam
     eq_term = problem.method != 1
-    if problem.norm == 1:
+    if slice_through is not None:
+        n_aux = 0
+    elif problem.norm == 1:
         n_aux = (m1 if eq_term else 0) + m2  # t >= |residual|, elementwise
     elif problem.objective == "squared":
         n_aux = 0
@@ -212,6 +226,11 @@ def _clarabel_selection(problem: Problem, *, regularisation: float | None = None
     else:
         G = sp.vstack([-normal_rows(problem), pyramid_rows(problem)])
         add(at(G), np.zeros(G.shape[0]), [clarabel.NonnegativeConeT(G.shape[0])])
+    if slice_through is not None:
+        A = sp.vstack([A1, A2])
+        return _solve(sp.vstack(G_rows + [sp.csr_matrix(A)], format="csc"),
+                      np.concatenate(h_rows + [A @ slice_through]), [*cones, clarabel.ZeroConeT(A.shape[0])],
+                      sp.identity(n, format="csc"), np.zeros(n), n)
     if not eq_term:
         add(at(A1), np.zeros(m1), [clarabel.ZeroConeT(m1)])
     cost = np.zeros(n_z)  # the objective, linear in the auxiliary variables
@@ -246,11 +265,17 @@ def _clarabel_selection(problem: Problem, *, regularisation: float | None = None
     else:
         P = P + sp.diags(np.r_[np.full(n, 2.0 * regularisation / max(problem.n_contacts, 1)), np.zeros(n_aux)])
         q = cost
+    return _solve(sp.vstack(G_rows, format="csc"), np.concatenate(h_rows), cones, P, q, n)
+
+
+def _solve(G: sp.spmatrix, h: np.ndarray, cones: list, P: sp.spmatrix, q: np.ndarray, n: int) -> np.ndarray | None:
+    """Clarabel on min 1/2 z'Pz + q'z subject to h - G z in ``cones``: the first n entries of z."""
+    import clarabel
+
     settings = clarabel.DefaultSettings()
     settings.verbose = False
     settings.tol_gap_abs = settings.tol_gap_rel = settings.tol_feas = SELECTION_TOL
-    G, h = sp.vstack(G_rows, format="csc"), np.concatenate(h_rows)
-    result = clarabel.DefaultSolver(sp.triu(P, format="csc"), q, G, h, cones, settings).solve()
+    result = clarabel.DefaultSolver(sp.triu(P, format="csc"), q, sp.csc_matrix(G), h, cones, settings).solve()
     if str(result.status) not in ("Solved", "AlmostSolved"):
         log.info("least-norm selection: %s", result.status)
         return None
@@ -285,7 +310,7 @@ def examine(problem: Problem, forces_n: np.ndarray, objective: float, optimal: b
         return OptimalSet(None, "not tested: the solve is not optimal", **known)
     if not at_zero and not more_unknowns:
         return OptimalSet(True, "assumed", **known)
-    x = least_norm_selection(problem, objective, tol)
+    x = least_norm_selection(problem, objective, tol, x_opt=problem.unknowns(forces_n))
     if x is None:
         return OptimalSet(None, "not tested: the least-norm selection failed", **known)
     chosen = problem.forces(x)
