@@ -282,9 +282,14 @@ def percent(metric: str) -> bool:
 
 
 def metric_heading(metric: str) -> str:
-    if percent(metric):
+    """A table heading: the name with its registered display unit (theta_e_deg -> 'theta_e (deg)')."""
+    try:
+        facts = metric_facts(metric)
+    except KeyError:
+        return metric
+    if facts.percent:
         return f"{metric} (%)"
-    return metric.replace("_deg", " (deg)") if metric.endswith("_deg") else metric
+    return f"{metric.removesuffix('_deg')} (deg)" if facts.unit == "deg" else metric
 
 
 def pivot_markdown(agg: pd.DataFrame, scenario: Scenario) -> str | None:
