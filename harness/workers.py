@@ -35,6 +35,8 @@ log = logging.getLogger(__name__)
 EXECUTORS = ("process", "serial", "dask")
 #: one BLAS thread per worker: the pool provides the parallelism
 _THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "RAYON_NUM_THREADS")
+#: the default time limit (s) of one point of a sweep (harness run/bench --time-limit)
+DEFAULT_TIME_LIMIT_S = 600.0
 #: how often (s) a pool worker checks that its parent is alive
 PARENT_POLL_S = 0.5
 

@@ -88,7 +88,7 @@ def test_a_broken_plugin_is_named_and_the_suite_goes_on(tmp_path, suite, capsys)
             return MethodResult(np.zeros((3, 3)))
         """))
     code, card = bench(tmp_path, suite, "--method", f"{bad}:wrong_shape")
-    assert code == 0
+    assert code == 3  # results incomplete: a method's points failed (README, "Exit codes and limits")
     cell = card["cells"]["bad.py:wrong_shape"]["N"]
     assert cell["failed"] == cell["n_points"] == 3
     assert "returned forces of shape (3, 3)" in " ".join(cell["failures"])

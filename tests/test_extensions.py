@@ -150,7 +150,8 @@ def test_a_plugin_that_does_not_import_is_named(tmp_path, small):
     ('[outputs]\ncolour = "red"', "outputs.colour: unknown key; known: plot"),
     ('[inference]\ntoll = 1e-4', "inference: unknown setting.s. toll"),
     ('[inference]\nmethod = "no_such_method"', "unknown method 'no_such_method'; registered: .*method1"),
-    ('[sweep]\nn_p = [0.1]\n[[cases.m]]\nlabel = "a"\ndataset = "x"\n[[expect]]\nmetric = "f_e"\ntrend = "up"',
+    ('[[chain]]\nstep = "missing_stresses"\nn_p = "$n_p"\n[sweep]\nn_p = [0.1]\n[[cases.m]]\nlabel = "a"\n'
+     'dataset = "x"\n[[expect]]\nmetric = "f_e"\ntrend = "up"',
      "trend 'up'; choose from increasing"),
 ])
 def test_scenario_mistakes_are_named_before_any_point_runs(tmp_path, small, body, message):

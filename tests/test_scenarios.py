@@ -209,7 +209,7 @@ def test_a_failing_point_does_not_stop_the_sweep(tmp_path, small_dir):
     code = subprocess.run([sys.executable, "-m", "harness.cli.main", "run", str(s.path), "--cache-dir",
                            str(tmp_path / "cache"), "--results-dir", str(tmp_path / "r2"), "--no-progress",
                            "--executor", "serial"], cwd=REPO, capture_output=True, text=True)
-    assert code.returncode == 1 and "this point fails on purpose" in code.stderr and "x=1.0" in code.stderr
+    assert code.returncode == 3 and "this point fails on purpose" in code.stderr and "x=1.0" in code.stderr
 
 
 def test_killed_run_loses_no_finished_point(tmp_path, small_dir):

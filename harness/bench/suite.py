@@ -28,10 +28,19 @@ from typing import Any
 from ..errors import UserError
 from ..files import read_toml
 from ..paths import DEFAULT_SCENARIOS
-from ..sweep.spec import Point, Scenario, ScenarioError, parse_scenario
+from ..sweep.spec import KEY_RULES, Point, Scenario, ScenarioError, check_keys, parse_scenario
 
 SUITES = DEFAULT_SCENARIOS / "suites"
 _KEYS = {"title", "version", "description", "seed", "replicates", "datasets", "reference", "errors", "plugins"}
+#: the suite's own keys; title, version, seed, replicates and description as in a scenario
+_RULES = {**{k: KEY_RULES[k] for k in ("title", "version", "seed", "replicates", "description")},
+          "datasets": (lambda x: isinstance(x, list) and all(isinstance(d, str) for d in x),
+                       "an array of dataset names or paths"),
+          "reference": (lambda x: isinstance(x, str), "a method name"),
+          "errors": (lambda x: isinstance(x, list) and all(isinstance(e, dict) for e in x),
+                     "an array of tables [[errors]] with a label and a chain"),
+          "plugins": (lambda x: isinstance(x, list) and all(isinstance(p, str) for p in x),
+                      "an array of module names or .py paths")}
 _METHOD = re.compile(r"^\s*(?P<name>[^()]+?)\s*(?:\((?P<args>.*)\))?\s*$")
 
 
@@ -105,13 +114,21 @@ def load_suite(name_or_path: str) -> Suite:
     for key in ("title", "version", "datasets", "errors"):
         if key not in raw:
             raise ScenarioError(f"{path}: missing key {key!r}")
+    check_keys(raw, path, _RULES)
     if not raw["datasets"] or not raw["errors"]:
         raise ScenarioError(f"{path}: datasets and errors must be non-empty")
+    labels = []
     for k, e in enumerate(raw["errors"]):
         if "label" not in e or "chain" not in e:
             raise ScenarioError(f"{path}: errors entry {k + 1} needs a 'label' and a 'chain'")
-    return Suite(path.stem, path, raw["title"], int(raw["version"]), raw.get("description", "").strip(),
-                 int(raw.get("seed", 0)), int(raw.get("replicates", 1)), _datasets(raw["datasets"], path),
+        if not KEY_RULES["chain"][0](e["chain"]):
+            raise ScenarioError(f"{path}: errors entry {k + 1}: chain = {e['chain']!r}: must be {KEY_RULES['chain'][1]}")
+        if e["label"] in labels:
+            raise ScenarioError(f"{path}: errors: the label {e['label']!r} appears twice (two error sources would be "
+                                "merged into one cell, their difference reported as replicate spread)")
+        labels.append(e["label"])
+    return Suite(path.stem, path, raw["title"], raw["version"], raw.get("description", "").strip(),
+                 raw.get("seed", 0), raw.get("replicates", 1), _datasets(raw["datasets"], path),
                  raw.get("reference", "method3"), list(raw["errors"]), list(raw.get("plugins", [])))
 
 
@@ -136,6 +153,9 @@ def _datasets(patterns: list[str], path: Path) -> list[str]:
 
 def suite_scenario(suite: Suite, methods: list[MethodSpec]) -> Scenario:
     """The suite crossed with the methods, as one scenario (validated like any scenario file)."""
+    repeated = [m.label for k, m in enumerate(methods) if m.label in [n.label for n in methods[:k]]]
+    if repeated:
+        raise UserError(f"--method {repeated[0]} is given twice")
     raw = {
         "title": f"bench {suite.name} v{suite.version}: {suite.title}",
         "seed": suite.seed, "replicates": suite.replicates, "plugins": suite.plugins,

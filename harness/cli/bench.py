@@ -10,7 +10,9 @@ import os
 import sys
 from pathlib import Path
 
-from .flags import whole
+from ..errors import EXIT_INCOMPLETE, EXIT_OK
+from ..workers import DEFAULT_TIME_LIMIT_S
+from .flags import real, whole, writable_folder
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -37,6 +39,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     b.add_argument("--no-cache", action="store_true",
                    help="compute every point in this run (needed for a same-run speed comparison)")
     b.add_argument("--no-progress", action="store_true", help="no progress bar")
+    b.add_argument("--time-limit", type=real(above=0), default=DEFAULT_TIME_LIMIT_S, metavar="S",
+                   help=f"the longest one point may run, s; past it the point fails (default {DEFAULT_TIME_LIMIT_S:g})")
     b.set_defaults(func=_bench)
 
     m = sub.add_parser("methods", help="list the registered inference methods and solver back-ends",
@@ -106,6 +110,8 @@ def _bench(args) -> int:
                         "or the same method twice); rename a file or give different settings")
     scenario = suite_scenario(suite, methods)
     pts = points(scenario)
+    out = args.out or DEFAULT_RESULTS / "bench" / suite.name
+    writable_folder(out.parent, "--out")  # before computing anything
     cache = PointCache(None if args.no_cache else cache_dir(args.cache_dir))
     bar = None
 
@@ -125,7 +131,7 @@ def _bench(args) -> int:
             bar.update(1)
 
     summary = run_points(pts, cache, executor=args.executor, jobs=args.jobs, scheduler=args.scheduler,
-                         on_plan=plan, on_done=done)
+                         on_plan=plan, on_done=done, time_limit_s=args.time_limit)
     if bar:
         bar.close()
     tidy = sc.tidy_points(summary.records)
@@ -135,7 +141,6 @@ def _bench(args) -> int:
                                    "version": METHODS.get(m.name).version} for m in methods},
                 time_from_this_run=bool(len(tidy)) and not bool(tidy["cached"].any()),
                 provenance=provenance())
-    out = args.out or DEFAULT_RESULTS / "bench" / suite.name
     with atomic_folder(out) as tmp:
         tidy.to_csv(tmp / "points.csv", index=False)
         (tmp / "scorecard.json").write_text(json.dumps(card, indent=2, default=_json) + "\n")
@@ -169,7 +174,11 @@ def _bench(args) -> int:
         for label, t in card["totals"].items():
             print(f"  {label:<30} f_e {t['f_e']:.4g}  theta_e {t['theta_e_deg']:.3g} deg  zeroed "
                   f"{t['zeroed_fraction']:.3g}  failed {t['failed']}/{t['n_points']}  time x{t['time_ratio_to_reference']:.3g}")
-    return code
+    incomplete = [m for m, t in card["totals"].items() if t["failed"]]
+    for m in incomplete:
+        t = card["totals"][m]
+        print(f"bench: {m}: {t['failed']} of {t['n_points']} point(s) failed or not optimal", file=sys.stderr)
+    return code or (EXIT_INCOMPLETE if incomplete else EXIT_OK)
 
 
 def _scorecard_csv(card):

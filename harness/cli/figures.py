@@ -8,6 +8,7 @@ from pathlib import Path
 
 from ..errors import UserError
 from ..paths import REPO
+from .flags import real, whole
 
 
 def register(subparsers) -> None:
@@ -21,9 +22,9 @@ def register(subparsers) -> None:
                         "0.1, 0.5 and 1 MPa, E = 1 GPa)")
     p.add_argument("--out", type=Path, default=REPO / "results" / "force_networks", metavar="DIR",
                    help="output folder (default results/force_networks)")
-    p.add_argument("--stress-noise", type=float, default=1.0, metavar="SCALE",
+    p.add_argument("--stress-noise", type=real(0), default=1.0, metavar="SCALE",
                    help="the paper's stress noise (E*1e-4 diag, E*5e-5 off-diag) x SCALE (default 1)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the noise generator (default 0)")
+    p.add_argument("--seed", type=whole(0), default=0, help="seed of the noise generator (default 0)")
     p.set_defaults(func=run)
 
 

@@ -1,12 +1,17 @@
 """Argument types of the command line: numbers checked for finiteness and range as argparse
 parses them, so ``--tol -1``, ``--stress-noise nan`` or ``--seed -1`` end in one usage line
-(exit code 2) before anything is read or solved."""
+(exit code 2) before anything is read or solved; and output folders checked writable before
+anything is computed."""
 
 from __future__ import annotations
 
 import argparse
 import math
+import os
 from collections.abc import Callable
+from pathlib import Path
+
+from ..errors import UserError
 
 
 def real(lo: float | None = None, *, above: float | None = None, hi: float | None = None) -> Callable[[str], float]:
@@ -41,3 +46,14 @@ def whole(lo: int | None = 0) -> Callable[[str], int]:
         return n
     parse.__name__ = "integer"
     return parse
+
+
+def writable_folder(folder: Path, what: str) -> None:
+    """Make ``folder`` (checked before anything is computed); a UserError naming it and the flag
+    ``what`` when it cannot be made or written."""
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise UserError(f"{what} {folder}: cannot be made ({err.strerror or err})") from None
+    if not os.access(folder, os.W_OK | os.X_OK):
+        raise UserError(f"{what} {folder}: not writable")

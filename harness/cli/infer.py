@@ -9,7 +9,7 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from ..errors import UserError
+from ..errors import EXIT_INCOMPLETE, UserError
 from .flags import real, whole
 
 if TYPE_CHECKING:  # imported when the command runs: `harness --help` stays fast
@@ -130,5 +130,5 @@ def run(args: argparse.Namespace) -> int:
                 print(f"{k}: {summary[k]}")
     if result.solution.status != "optimal":
         print(f"harness infer: solver status {result.solution.status}", file=sys.stderr)
-        return 1
+        return EXIT_INCOMPLETE
     return 0

@@ -10,8 +10,9 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from ..errors import UserError
-from .flags import real, whole
+from ..errors import EXIT_INCOMPLETE, EXIT_OK, UserError
+from ..workers import DEFAULT_TIME_LIMIT_S
+from .flags import real, whole, writable_folder
 from ..paths import DEFAULT_RESULTS, DEFAULT_SCENARIOS
 
 if TYPE_CHECKING:  # the sweep is imported when a command runs: `harness --help` stays fast
@@ -36,6 +37,8 @@ def _run_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--cache-dir", type=Path, default=None,
                    help="point cache (default: $HARNESS_CACHE_DIR or <repo>/.cache/points)")
     p.add_argument("--no-cache", action="store_true", help="recompute every point and store nothing")
+    p.add_argument("--time-limit", type=real(above=0), default=DEFAULT_TIME_LIMIT_S, metavar="S",
+                   help=f"the longest one point may run, s; past it the point fails (default {DEFAULT_TIME_LIMIT_S:g})")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="override a setting of every named scenario, e.g. --set inference.tol=1e-4 (repeatable; "
@@ -163,12 +166,14 @@ def execute_run(scenarios: list[Scenario], results_dir: Path, args, *, cache_fol
     from ..report.regenerate import run_scenarios
     from ..sweep.cache import PointCache, cache_dir
 
+    writable_folder(results_dir, "--results-dir")  # before computing anything
     folder = cache_folder or (None if args.no_cache else cache_dir(args.cache_dir))
     cache = PointCache(folder)
     progress = _Progress(not args.no_progress)
     try:
         regen = run_scenarios(scenarios, results_dir, cache, executor=args.executor, jobs=args.jobs,
-                              scheduler=args.scheduler, on_plan=progress.plan, on_done=progress.done)
+                              scheduler=args.scheduler, on_plan=progress.plan, on_done=progress.done,
+                              time_limit_s=args.time_limit)
     finally:
         progress.close()
     for name, reason in regen.skipped.items():
@@ -181,10 +186,14 @@ def execute_run(scenarios: list[Scenario], results_dir: Path, args, *, cache_fol
     if summary:
         for rec in summary.failures:
             print(f"  failed: {rec.point.describe()}\n    {rec.outcome.get('error')}", file=sys.stderr)
+    empty = regen.cells_without_optimal()
+    for name, cells in empty.items():
+        print(f"{name}: {len(cells)} cell(s) without an optimal point (no mean): {'; '.join(cells[:5])}"
+              + (" ..." if len(cells) > 5 else ""), file=sys.stderr)
     if not regen.written:
         why = "; ".join(f"{k}: {v}" for k, v in regen.skipped.items()) or "no points"
         raise UserError(f"no scenario produced results ({why})")
-    return (1 if n_fail or regen.skipped else 0), regen
+    return (EXIT_INCOMPLETE if n_fail or regen.skipped or empty else EXIT_OK), regen
 
 
 def _run(args) -> int:
@@ -271,6 +280,7 @@ def _same_number(label: str, text: str) -> bool:
 
 def _write_run_all(results_dir: Path, regen, args) -> None:
     """results/run_all.json: the wall time and counts of the last full regeneration."""
+    from ..files import atomic_write_text
     from ..provenance import provenance
 
     s = regen.summary
@@ -278,8 +288,10 @@ def _write_run_all(results_dir: Path, regen, args) -> None:
               "points_computed": s.n_computed if s else 0, "points_from_cache": s.n_cached if s else 0,
               "failed": len(s.failures) if s else 0, "scenarios": regen.written, "skipped": regen.skipped,
               "cpus": os.cpu_count(), **provenance()}
-    results_dir.mkdir(parents=True, exist_ok=True)
-    (results_dir / "run_all.json").write_text(json.dumps(record, indent=2, default=str) + "\n")
+    try:
+        atomic_write_text(results_dir / "run_all.json", json.dumps(record, indent=2, default=str) + "\n")
+    except OSError as err:
+        print(f"warning: {results_dir / 'run_all.json'}: not written ({err.strerror or err})", file=sys.stderr)
 
 
 def regenerate_all(jobs: int = 2, results_dir: Path | None = None, scenarios_dir: Path = DEFAULT_SCENARIOS) -> int:
@@ -287,7 +299,7 @@ def regenerate_all(jobs: int = 2, results_dir: Path | None = None, scenarios_dir
     from ..report.readme import write_report
 
     args = argparse.Namespace(jobs=jobs, executor="process", scheduler=None, cache_dir=None, no_cache=False,
-                              no_progress=False)
+                              no_progress=False, time_limit=DEFAULT_TIME_LIMIT_S)
     results_dir = Path(results_dir or os.environ.get("HARNESS_RESULTS_DIR") or DEFAULT_RESULTS)
     code, regen = execute_run(resolve_scenarios([], True, scenarios_dir), results_dir, args)
     _write_run_all(results_dir, regen, args)

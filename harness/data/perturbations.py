@@ -10,6 +10,7 @@ of the others.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from typing import Any
 
@@ -203,8 +204,13 @@ def check_step(name: str, params: dict[str, Any]) -> None:
                                      missing and f"missing {', '.join(missing)}") if x)
         raise UserError(f"perturbation {name!r}: {what}; its parameters: {', '.join(caps['params']) or 'none'}")
     for p, (lo, hi) in caps["bounds"].items():
-        if p in params and isinstance(params[p], (int, float)) and not lo <= params[p] <= hi:
-            raise UserError(f"perturbation {name!r}: {p} = {params[p]} is outside [{lo:g}, {hi:g}]")
+        if p not in params:
+            continue
+        v = params[p]
+        if not isinstance(v, (int, float)) or isinstance(v, bool) or not math.isfinite(v):
+            raise UserError(f"perturbation {name!r}: {p} = {v!r} must be a finite number in [{lo:g}, {hi:g}]")
+        if not lo <= v <= hi:
+            raise UserError(f"perturbation {name!r}: {p} = {v} is outside [{lo:g}, {hi:g}]")
 
 
 def chain_draws(steps: Sequence[tuple[str, dict[str, Any]]]) -> bool:

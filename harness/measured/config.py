@@ -113,7 +113,7 @@ def config_from_dict(raw: dict[str, Any], where: str) -> MeasuredConfig:
     tol = _number(raw.get("validation", {}).get("contact_point_tolerance", DEFAULT_POINT_TOLERANCE),
                   f"{where}: [validation] contact_point_tolerance", lo=0)
     inference = dict(raw.get("inference", {}))
-    return MeasuredConfig(
+    cfg = MeasuredConfig(
         length_unit=units["length"].strip(), stress_unit=units["stress"].strip(),
         length_unit_m=length_m, stress_unit_pa=stress_pa, youngs_modulus_pa=e_pa,
         friction_pp=mu_pp, friction_pw=mu_pw, poisson_ratio=nu,
@@ -121,6 +121,8 @@ def config_from_dict(raw: dict[str, Any], where: str) -> MeasuredConfig:
         name=str(raw.get("name", "")), description=str(raw.get("description", "")),
         inference=inference, path=where,
     )
+    cfg.inference_settings()  # the [inference] table checked now, not after the tables are read
+    return cfg
 
 
 def config_toml(cfg: MeasuredConfig) -> str:

@@ -15,9 +15,10 @@ from pathlib import Path
 from ..errors import UserError
 from ..paths import DEFAULT_RESULTS, DEFAULT_SCENARIOS  # noqa: F401 -- the defaults of run_scenarios
 from ..sweep.cache import PointCache
-from .outputs import write_outputs
+from .outputs import OPTIMAL, write_outputs
 from ..sweep.runner import PointRecord, RunSummary, run_points
 from ..sweep.spec import Scenario, expand
+from ..workers import DEFAULT_TIME_LIMIT_S
 
 log = logging.getLogger(__name__)
 
@@ -31,6 +32,20 @@ class Regeneration:
     #: scenario -> {dataset name: reason} for cells left out because their dataset is missing
     missing_cells: dict[str, dict[str, str]] = field(default_factory=dict)
     wall_s: float = 0.0
+
+    def cells_without_optimal(self) -> dict[str, list[str]]:
+        """scenario -> the cells (their labels) none of whose points is optimal (failed or not
+        optimal): their means are empty (aggregate n = 0)."""
+        cells: dict[tuple[str, str], bool] = {}
+        for rec in self.summary.records if self.summary else []:
+            cell = (rec.point.scenario, ", ".join(f"{k}={v}" for k, v in rec.point.labels.items()))
+            good = rec.ok and rec.outcome.get("status") in OPTIMAL
+            cells[cell] = cells.get(cell, False) or good
+        out: dict[str, list[str]] = {}
+        for (name, labels), good in cells.items():
+            if not good:
+                out.setdefault(name, []).append(labels or "(the only cell)")
+        return out
 
 
 def run_dem_scenario(scenario: Scenario, out_dir: Path) -> str | None:
@@ -53,7 +68,8 @@ def run_dem_scenario(scenario: Scenario, out_dir: Path) -> str | None:
 
 def run_scenarios(scenarios: list[Scenario], results_dir: Path, cache: PointCache, *, executor: str = "process",
                   jobs: int = 1, scheduler: str | None = None, on_plan: Callable[[int, int], None] | None = None,
-                  on_done: Callable[[PointRecord], None] | None = None) -> Regeneration:
+                  on_done: Callable[[PointRecord], None] | None = None,
+                  time_limit_s: float | None = DEFAULT_TIME_LIMIT_S) -> Regeneration:
     """Run every inference point of ``scenarios`` together, then write each scenario's outputs."""
     t0 = time.perf_counter()
     started = datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
@@ -78,7 +94,7 @@ def run_scenarios(scenarios: list[Scenario], results_dir: Path, cache: PointCach
     all_points = [p for pts in points_of.values() for p in pts]
     if all_points:
         out.summary = run_points(all_points, cache, executor=executor, jobs=jobs, scheduler=scheduler,
-                                 on_plan=on_plan, on_done=on_done)
+                                 on_plan=on_plan, on_done=on_done, time_limit_s=time_limit_s)
     by_name: dict[str, list[PointRecord]] = {}
     for rec in (out.summary.records if out.summary else []):
         by_name.setdefault(rec.point.scenario, []).append(rec)
@@ -106,7 +122,8 @@ def run_scenarios(scenarios: list[Scenario], results_dir: Path, cache: PointCach
         try:
             write_outputs(s, by_name.get(s.name, []), out.summary, folder, run_info)
         except Exception as err:  # noqa: BLE001 -- the points are cached; the other scenarios go on
-            log.warning("writing %s failed", s.name, exc_info=True)
+            # a folder that cannot be written (read-only, full) is one line; anything else a bug: its traceback
+            log.warning("writing %s failed: %s", s.name, err, exc_info=not isinstance(err, OSError))
             out.skipped[s.name] = f"writing the outputs failed: {type(err).__name__}: {err}"
             continue
         out.written.append(s.name)

@@ -11,6 +11,9 @@ key: an entry keeps the forces and the hash of the metric code it was measured w
 change of a metric re-measures the stored forces without a solve (``harness.sweep.runner``).
 Nothing else (plot options, labels, titles) enters it. Entries are written to a temporary
 file and moved into place with ``os.replace``, so a killed run never leaves a torn entry.
+Each entry carries its key and key material, checked on read: an entry filed under another
+key (a copied or renamed file) is a miss, with a warning. A cache that cannot be written
+(read-only, full) is used for reading only: a warning, and the run goes on without storing.
 """
 
 from __future__ import annotations
@@ -113,9 +116,14 @@ class PointCache:
 
     def __init__(self, folder: Path | None):
         self.folder = folder
+        #: why entries are not stored ("" while they are)
+        self.unwritable = ""
         if folder is not None:
-            folder.mkdir(parents=True, exist_ok=True)
-            self._sweep_stale_tmp()
+            try:
+                folder.mkdir(parents=True, exist_ok=True)
+                self._sweep_stale_tmp()
+            except OSError as err:
+                self._cannot_write(err)
 
     def path(self, key: str) -> Path:
         assert self.folder is not None
@@ -137,17 +145,28 @@ class PointCache:
         except (OSError, ValueError) as err:
             log.warning("ignoring unreadable cache entry %s (%s)", path, err)
             return None
+        if not entry_matches(entry, key):
+            log.warning("ignoring cache entry %s: it was stored under another key (%s); recomputing", path,
+                        entry.get("key") if isinstance(entry, dict) else "none")
+            return None
         if need_arrays and not entry.get("arrays"):
             return None
         return entry
 
     def put(self, key: str, entry: dict[str, Any]) -> None:
         """Store an entry atomically (harness.files: a temporary sibling, fsync, os.replace)."""
-        if self.folder is None:
+        if self.folder is None or self.unwritable:
             return
         entry = {**entry, "key": key,
                  "stored_utc": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")}
-        atomic_write_text(self.path(key), json.dumps(entry, default=_json_default))
+        try:
+            atomic_write_text(self.path(key), json.dumps(entry, default=_json_default))
+        except OSError as err:
+            self._cannot_write(err)
+
+    def _cannot_write(self, err: OSError) -> None:
+        self.unwritable = f"{self.folder}: cannot be written ({err.strerror or err}); going on without storing points"
+        log.warning("point cache %s", self.unwritable)
 
     def _sweep_stale_tmp(self) -> None:
         """Remove temporaries left by killed runs (old enough not to belong to a live one)."""
@@ -158,6 +177,14 @@ class PointCache:
                     tmp.unlink()
             except FileNotFoundError:
                 pass
+
+
+def entry_matches(entry: Any, key: str) -> bool:
+    """Whether a decoded entry is the one of ``key``: it says so, and its key material hashes to it
+    (entries without material, written by a run that stored none, are judged on their key)."""
+    if not isinstance(entry, dict) or entry.get("key") != key:
+        return False
+    return "material" not in entry or point_key(entry["material"]) == key
 
 
 def _json_default(o: Any) -> Any:

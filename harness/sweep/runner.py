@@ -22,10 +22,10 @@ from pathlib import Path
 from typing import Any
 
 from ..files import KeyLock
-from .cache import PointCache, key_material, point_key
+from .cache import PointCache, entry_matches, key_material, point_key
 from .point_result import decode_array, encode_array
 from .evaluate import canonical_settings, get_evaluator, run_point
-from ..workers import execute
+from ..workers import DEFAULT_TIME_LIMIT_S, execute
 from .spec import Point
 
 log = logging.getLogger(__name__)
@@ -57,9 +57,11 @@ class RunSummary:
 
 def run_points(points: Sequence[Point], cache: PointCache, *, executor: str = "process", jobs: int = 1,
                scheduler: str | None = None, on_plan: Callable[[int, int], None] | None = None,
-               on_done: Callable[[PointRecord], None] | None = None) -> RunSummary:
+               on_done: Callable[[PointRecord], None] | None = None,
+               time_limit_s: float | None = DEFAULT_TIME_LIMIT_S) -> RunSummary:
     """Evaluate every point (cache first). ``on_plan(n_cached, n_to_compute)`` and ``on_done(record)``
-    let a caller show progress; records come back in the order of ``points``."""
+    let a caller show progress; records come back in the order of ``points``. A point still running
+    after ``time_limit_s`` fails (harness.workers; None: no limit)."""
     t0 = time.perf_counter()
     materials = [key_material(p, canonical_settings(p)) for p in points]
     keys = [point_key(m) for m in materials]
@@ -103,7 +105,8 @@ def run_points(points: Sequence[Point], cache: PointCache, *, executor: str = "p
         guarded = [(tasks[k], _str(cache.lock_path(k)), _str(cache.path(k) if cache.folder else None))
                    for k in pending]
         deferred = []
-        for j, outcome in execute(_claim_and_run, guarded, executor=executor, jobs=jobs, scheduler=scheduler):
+        for j, outcome in execute(_claim_and_run, guarded, executor=executor, jobs=jobs, scheduler=scheduler,
+                                  time_limit_s=time_limit_s):
             k = pending[j]
             if outcome.get("deferred"):
                 deferred.append(k)
@@ -169,7 +172,7 @@ def _readable(entry: str | None, need_arrays: bool) -> bool:
         data = json.loads(Path(entry).read_text())
     except (OSError, ValueError):
         return False
-    return bool(data.get("arrays")) or not need_arrays
+    return entry_matches(data, Path(entry).stem) and (bool(data.get("arrays")) or not need_arrays)
 
 
 def _release(lock: Path | None) -> None:

@@ -14,6 +14,7 @@ from __future__ import annotations
 import copy
 import importlib
 import itertools
+import math
 import re
 
 from pathlib import Path
@@ -31,6 +32,128 @@ _VAR = re.compile(r"\$\{(\w+)\}|\$(\w+)")
 #: besides the evaluator's settings table
 _TOP_KEYS = {"title", "paper_ref", "order", "kind", "description", "seed", "replicates", "dataset",
              "chain", "sweep", "cases", "evaluator", "outputs", "expect", "dem_name", "plugins"}
+
+
+#: bounds on a scenario's size, checked before it is expanded (replicates = 1e9 must fail at once)
+MAX_REPLICATES = 10_000
+MAX_POINTS = 100_000
+
+
+def _integer(x: Any) -> bool:
+    return isinstance(x, int) and not isinstance(x, bool)
+
+
+def _text_ok(x: Any) -> bool:
+    return isinstance(x, str)
+
+
+def _chain_ok(x: Any) -> bool:
+    return isinstance(x, list) and all(isinstance(s, dict) and isinstance(s.get("step"), str) for s in x)
+
+
+#: the type and range of each top-level key of a scenario file (and of a bench suite's keys of the
+#: same name): (test, rule for the message); checked before anything is expanded or run
+KEY_RULES: dict[str, tuple[Any, str]] = {
+    "title": (lambda x: isinstance(x, str) and x.strip() != "", "non-empty text"),
+    "paper_ref": (_text_ok, "text"),
+    "description": (_text_ok, "text"),
+    "kind": (_text_ok, "text"),
+    "dem_name": (_text_ok, "text"),
+    "dataset": (_text_ok, "a dataset name, path or ${var} template"),
+    "order": (lambda x: isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x),
+              "a finite number"),
+    "seed": (lambda x: _integer(x) and x >= 0, "an integer >= 0"),
+    "replicates": (lambda x: _integer(x) and 1 <= x <= MAX_REPLICATES, f"an integer in [1, {MAX_REPLICATES}]"),
+    "version": (lambda x: _integer(x) and x >= 1, "an integer >= 1"),
+    "chain": (_chain_ok, "an array of tables, each with a 'step' name: [{ step = \"stress_noise\", scale = 1.0 }]"),
+    "sweep": (lambda x: isinstance(x, dict), "a table of axes: [sweep] x = [values]"),
+    "cases": (lambda x: isinstance(x, dict), "a table of case axes: [[cases.<axis>]]"),
+    "outputs": (lambda x: isinstance(x, dict), "a table"),
+    "expect": (lambda x: isinstance(x, list) and all(isinstance(e, dict) for e in x), "an array of tables"),
+}
+
+
+def check_keys(raw: dict[str, Any], path: Path, rules: dict[str, tuple[Any, str]] = KEY_RULES) -> None:
+    """Raise ScenarioError for the first key of ``raw`` that breaks its rule (type, sign, finiteness)."""
+    for key, (ok, rule) in rules.items():
+        if key in raw and not ok(raw[key]):
+            raise ScenarioError(f"{path}: {key} = {raw[key]!r}: must be {rule}")
+
+
+def _scalar_ok(v: Any) -> bool:
+    return isinstance(v, (str, int)) or (isinstance(v, float) and math.isfinite(v))
+
+
+def _axes_problems(raw: dict[str, Any], table: str, path: Path) -> None:
+    """Sweep values and case labels unique and scalar, each case's chain a chain, every sweep axis
+    used (else its cells are copies of one another, and their spread is reported as replicate
+    spread), and the number of points bounded, all before expanding."""
+    sweep, cases = raw.get("sweep", {}), raw.get("cases", {})
+    for name, values in sweep.items():
+        if not isinstance(values, list) or not values:
+            raise ScenarioError(f"{path}: sweep.{name} must be a non-empty list")
+        bad = [v for v in values if not _scalar_ok(v)]
+        if bad:
+            raise ScenarioError(f"{path}: sweep.{name}: {bad[0]!r} is not a finite number or text")
+        dup = _first_repeat(values)
+        if dup is not None:
+            raise ScenarioError(f"{path}: sweep.{name}: the value {dup!r} appears twice (two cells of the same "
+                                "points would be merged as replicates)")
+    for axis, entries in cases.items():
+        if not isinstance(entries, list) or not entries or not all(isinstance(c, dict) for c in entries):
+            raise ScenarioError(f"{path}: cases.{axis} must be a non-empty array of tables ([[cases.{axis}]])")
+        for k, case in enumerate(entries):
+            where = f"{path}: cases.{axis} entry {k + 1}"
+            if "label" not in case:
+                raise ScenarioError(f"{where} needs a 'label'")
+            if not _scalar_ok(case["label"]) or case["label"] == "":
+                raise ScenarioError(f"{where}: label = {case['label']!r}: must be non-empty text or a number")
+            for key in ("chain", "chain_append"):
+                if key in case and not _chain_ok(case[key]):
+                    raise ScenarioError(f"{where}: {key} = {case[key]!r}: must be {KEY_RULES['chain'][1]}")
+            if table in case and not isinstance(case[table], dict):
+                raise ScenarioError(f"{where}: {table} = {case[table]!r}: must be a table {{ key = value }}")
+            if "dataset" in case and not isinstance(case["dataset"], str):
+                raise ScenarioError(f"{where}: dataset = {case['dataset']!r}: must be {KEY_RULES['dataset'][1]}")
+        dup = _first_repeat([c["label"] for c in entries])
+        if dup is not None:
+            raise ScenarioError(f"{path}: cases.{axis}: the label {dup!r} appears twice (two different cases would "
+                                "be merged into one cell, their difference reported as replicate spread)")
+    used = set()
+    for part in (raw.get("dataset", ""), raw.get(table, {}), raw.get("chain", []), cases):
+        used |= _variables(part)
+    unused = [name for name in sweep if name not in used]
+    if unused:
+        raise ScenarioError(f"{path}: sweep.{unused[0]} is used nowhere (no \"${unused[0]}\" in the dataset, "
+                            f"[{table}], chain or cases): its cells would all be the same points")
+    n = raw.get("replicates", 1)
+    for values in [*sweep.values(), *cases.values()]:
+        n *= len(values)
+    if n > MAX_POINTS:
+        raise ScenarioError(f"{path}: the sweep expands to {n} points, more than {MAX_POINTS}: fewer values, "
+                            "cases or replicates")
+
+
+def _first_repeat(values: list[Any]) -> Any:
+    """The first value equal to an earlier one (1 and 1.0 are one value; "1" is another), else None."""
+    seen = set()
+    for v in values:
+        k = float(v) if isinstance(v, (int, float)) else v
+        if k in seen:
+            return v
+        seen.add(k)
+    return None
+
+
+def _variables(value: Any) -> set[str]:
+    """The ``$var`` and ``${var}`` names in every text of a (nested) value."""
+    if isinstance(value, dict):
+        return set().union(*(_variables(v) for v in value.values())) if value else set()
+    if isinstance(value, list):
+        return set().union(*(_variables(v) for v in value)) if value else set()
+    if isinstance(value, str):
+        return {a or b for a, b in _VAR.findall(value)}
+    return set()
 
 
 def load_scenario(path: str | Path) -> Scenario:
@@ -57,33 +180,24 @@ def parse_scenario(raw: dict[str, Any], path: Path) -> Scenario:
     for key in ("title",):
         if key not in raw:
             raise ScenarioError(f"{path}: missing key {key!r}")
+    check_keys(raw, path)
+    if table in raw and not isinstance(raw[table], dict):
+        raise ScenarioError(f"{path}: {table} = {raw[table]!r}: must be a table [{table}]")
     chain = raw.get("chain", [])
-    for k, step in enumerate(chain):
-        if not isinstance(step, dict) or "step" not in step:
-            raise ScenarioError(f"{path}: chain entry {k + 1} needs a 'step' name")
     sweep = raw.get("sweep", {})
-    for name, values in sweep.items():
-        if not isinstance(values, list) or not values:
-            raise ScenarioError(f"{path}: sweep.{name} must be a non-empty list")
     cases = raw.get("cases", {})
-    for axis, entries in cases.items():
-        if not isinstance(entries, list) or not entries:
-            raise ScenarioError(f"{path}: cases.{axis} must be a non-empty array of tables ([[cases.{axis}]])")
-        for k, case in enumerate(entries):
-            if "label" not in case:
-                raise ScenarioError(f"{path}: cases.{axis} entry {k + 1} needs a 'label'")
+    if kind == "sweep":
+        _axes_problems(raw, table, path)
     if set(sweep) & set(cases):
         raise ScenarioError(f"{path}: axis name(s) {set(sweep) & set(cases)} used both in sweep and cases")
     clash = (set(sweep) | set(cases)) & RESERVED
     if clash:
         raise ScenarioError(f"{path}: axis name(s) {', '.join(sorted(clash))} are reserved result columns")
-    replicates = int(raw.get("replicates", 1))
-    if replicates < 1:
-        raise ScenarioError(f"{path}: replicates must be >= 1")
+    replicates = raw.get("replicates", 1)
     scenario = Scenario(
         name=path.stem, path=path, kind=kind, title=raw["title"], paper_ref=raw.get("paper_ref", ""),
         order=float(raw.get("order", 1e9)), description=raw.get("description", "").strip(),
-        seed=int(raw.get("seed", 0)), replicates=replicates, dataset=raw.get("dataset", ""),
+        seed=raw.get("seed", 0), replicates=replicates, dataset=raw.get("dataset", ""),
         settings=dict(raw.get(table, {})), chain=chain, sweep=sweep, cases=cases,
         evaluator=evaluator, outputs=dict(raw.get("outputs", {})),
         expect=list(raw.get("expect", [])), raw=raw, plugins=plugins, table=table,
