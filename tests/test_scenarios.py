@@ -274,6 +274,11 @@ def test_report_lists_scenarios_in_order(tmp_path, small_dir):
     report = write_report(tmp_path / "results", tmp_path, tmp_path / "results" / "README.md").read_text()
     assert report.index("## first") < report.index("## basic")
     assert "mean ± sd" in report and "![" in report and "Points: 6" in report
+    # where the time goes: each scenario's points and summed compute time, as in its tidy.csv
+    assert "## Where the time goes" in report
+    for name in ("a", "b"):
+        tidy = pd.read_csv(tmp_path / "results" / name / "tidy.csv")
+        assert f"| {name} | {len(tidy)} | {tidy['elapsed_s'].sum():.0f} |" in report
 
 
 # ---- the default evaluator on the real 80-particle packing ---------------------------------

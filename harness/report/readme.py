@@ -180,7 +180,8 @@ def write_report(results_dir: Path, scenarios_dir: Path, out: Path) -> Path:
              f"each scenario): {cold:.0f} s.", "", "## Contents", ""]
     head += [f"- [{s.paper_ref or s.name}: {s.title}](#{_anchor(s)})" for s in scenarios] + [""]
     body = [scenario_section(s, results_dir / s.name, comparison) for s in scenarios]
-    body += [published_differences_section(results_dir, comparison), not_optimal_section(scenarios, results_dir)]
+    body += [published_differences_section(results_dir, comparison), not_optimal_section(scenarios, results_dir),
+             time_section(scenarios, results_dir)]
     body += force_networks_section(results_dir)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text("\n".join(head + body))
@@ -203,6 +204,33 @@ def force_networks_section(results_dir: Path) -> list[str]:
         s = record["solves"][name]
         out += [f"![{name}: f_e {s['f_e']:.3f}, theta_e {s['theta_e_deg']:.1f} deg](force_networks/{name}.png)", ""]
     return out
+
+
+def time_section(scenarios: list[Scenario], results_dir: Path) -> str:
+    """Where the time goes: point compute time (``elapsed_s`` of tidy.csv, every attempt of
+    the fallback chain included) per scenario and per method, norm and last attempt."""
+    frames = []
+    for s in scenarios:
+        path = results_dir / s.name / "tidy.csv"
+        if s.kind != "dem" and path.is_file():
+            tidy = pd.read_csv(path, low_memory=False)
+            if "elapsed_s" in tidy:
+                frames.append(tidy.assign(scenario=s.name))
+    if not frames:
+        return ""
+    tidy = pd.concat(frames, ignore_index=True)
+    out = ["## Where the time goes", "",
+           "Point compute time in seconds (one core each; points shared by several scenarios count in each).", ""]
+    keys = [k for k in ("inference_method_name", "inference_norm", "solve_attempt") if k in tidy]
+    for by, title in ((["scenario"], "scenario"), (keys, "method, norm j, attempt that ended the chain")):
+        if not by:
+            continue
+        g = tidy.groupby(by, dropna=False)["elapsed_s"].agg(["count", "sum", "median"]).sort_values("sum",
+                                                                                                ascending=False)
+        out += [f"| {title} | points | total s | median s |", "|---|---:|---:|---:|"]
+        out += [f"| {', '.join(map(str, k if isinstance(k, tuple) else (k,)))} | {int(r['count'])} | "
+                f"{r['sum']:.0f} | {r['median']:.2f} |" for k, r in g.iterrows()] + [""]
+    return "\n".join(out)
 
 
 def not_optimal_section(scenarios: list[Scenario], results_dir: Path) -> str:
