@@ -161,3 +161,22 @@ def test_wall_friction_step_changes_only_wall_contacts():
     assert np.array_equal(out.contact_friction[~wall], ds.contact_friction[~wall])
     with pytest.raises(UserError, match="wall friction"):
         set_wall_friction(ds, -1.0)
+
+
+def test_base_verdict_uses_the_cell_facts():
+    from harness.report.cell_facts import CellFacts
+    from harness.report.published import Row
+
+    def row(regenerated, **facts):
+        return Row("T", "r", "c", "f_e_percent", 10.0, regenerated=regenerated, regenerated_sd=0.0, unit="percent",
+                   facts=CellFacts(**facts))
+    assert row(10.0, kinds={"with forces": 3}, certified=False, identified=True).base() == "agrees"
+    # not identified: no verdict without a spread, the band widened by it with one
+    assert row(14.0, kinds={"with forces": 3}, certified=False, identified=False).base() == "not_comparable"
+    assert row(14.0, kinds={"with forces": 3}, certified=False, identified=False, spread=3.0).base() == "agrees"
+    assert row(16.0, kinds={"with forces": 3}, certified=False, identified=False, spread=3.0).base() == "differs"
+    # replicates of different kinds: no sd-based verdict
+    assert row(10.0, kinds={"with forces": 1, "f = 0": 2}, certified=False, identified=True).base() == "mixed"
+    # certified and identified: the paper against the exact answer, whatever the solver returned
+    assert row(10.0, kinds={"not optimal": 3}, certified=True, identified=True, exact=0.0).base() == "differs_exact"
+    assert row(None, kinds={"not optimal": 3}, certified=True, identified=True, exact=9.0).base() == "agrees"

@@ -9,8 +9,8 @@ the verdict a row gets when it is supported (``if_supported``) or refuted (``if_
 Nothing here knows what any hypothesis says: the outcome is computed, never typed.
 
 Expressions are Python expressions over the names of ``Context.namespace``: the row's
-``published``, ``regenerated``, ``sd``, ``exact``, ``unit``, ``table``, ``row``, ``column``,
-``metric``, ``n``, and functions reading results (``cell``, ``cells``, ``points``, ``zero_frac``,
+``published``, ``regenerated``, ``sd``, ``exact``, ``identified``, ``unit``, ``table``, ``row``,
+``column``, ``metric``, ``n``, and functions reading results (``cell``, ``cells``, ``points``, ``zero_frac``,
 ``csv``, ``fit``, ``value``, ``same``, ``paper``, ``agrees``). A name whose data is missing
 raises ``Missing``: the hypothesis is then untested for that row.
 """
@@ -282,6 +282,7 @@ class Context:
         names.update(published=row["published"], regenerated=_need(row.get("regenerated"), "regenerated"),
                      sd=row.get("regenerated_sd") if pd.notna(row.get("regenerated_sd")) else 0.0,
                      exact=_need(row.get("exact"), "exact answer"), n=int(row.get("n_replicates") or 0), unit=unit,
+                     identified=row.get("identified"),
                      agrees=lambda p, v, s=0.0, u=unit: self._agree(p, v, s, u),
                      same=lambda row_=None, column=None, field="regenerated": self.value(
                          row["table"], row_ or row["row"], column or row["column"], row["metric"], field))

@@ -156,12 +156,12 @@ def differences_markdown(results: Path, frame: pd.DataFrame, published: dict[str
         if mine.empty:
             continue
         out += [f"### `{h.id}`", "", h.statement + f" Tested by {', '.join(f'`{x}`' for x in h.tested_by)}.", "",
-                "| source | row | column | metric | published | regenerated | verdict | outcome here |",
-                "|---|---|---|---|---|---|---|---|"]
+                "| source | row | column | metric | published | regenerated | exact answer | verdict | outcome here |",
+                "|---|---|---|---|---|---|---|---|---|"]
         for r in mine.itertuples():
             here = next((c.split(": ", 1)[1] for c in _text(r.cause).split(" | ") if c.startswith(h.id + ":")), "")
             out.append(f"| {r.table} | {r.row} | {r.column} | {r.metric} | {_num(r.published)} | "
-                       f"{_num(r.regenerated, r.regenerated_sd)} | {r.verdict} | {here} |")
+                       f"{_num(r.regenerated, r.regenerated_sd)} | {_num(r.exact)} | {r.verdict} | {here} |")
         out.append("")
     out += ["### Eqs. 28-29: the fit under each reading", ""] + fit_readings_markdown(results, published)
     return "\n".join(out)
