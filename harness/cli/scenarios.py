@@ -213,6 +213,7 @@ def _run(args) -> int:
 def _export_point(scenarios: list[Scenario], args) -> int:
     """harness run NAME --export-point CASE: one point, its force network into --export."""
     from ..report.export import export_point
+    from ..sweep.cache import PointCache, cache_dir
     from ..sweep.point_result import decode_array
     from ..sweep.runner import run_points
     from ..sweep.spec import expand
