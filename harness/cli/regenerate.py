@@ -3,10 +3,33 @@
 from __future__ import annotations
 
 import argparse
+import re
 import time
+from pathlib import Path
 
 from .flags import whole
-from ..paths import SHIPPED
+from ..paths import DEFAULT_RESULTS, SHIPPED
+
+#: result folders this command does not make: (folder, the command that does, the file that
+#: records the git commit it was made at)
+LEFT_OUT = (
+    ("measured_validation", "harness measured-validate", "validation_provenance.json"),
+    ("dem_protocols", "harness dem protocols (runs LIGGGHTS; --cached-only reports the cached runs)", "runs.json"),
+    ("inference_scaling", "python -m tests.benchmarks.scaling / .compare / .sweep_reuse (its README.md "
+     "names the arguments)", "provenance.json"),
+)
+
+
+def left_out_lines(results: Path = DEFAULT_RESULTS) -> list[str]:
+    """One line per folder of LEFT_OUT: the command that makes it and the git commit(s) it
+    records (the folder's code may be older than this checkout's)."""
+    out = []
+    for folder, command, record in LEFT_OUT:
+        path = results / folder / record
+        commits = sorted(set(re.findall(r'"git_commit": "([0-9a-f]{7,40})', path.read_text()))) if path.is_file() else []
+        made = f"made at git {', '.join(c[:12] for c in commits)}" if commits else "no recorded commit"
+        out.append(f"  results/{folder}/: not regenerated here ({made}); made by {command}")
+    return out
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -40,4 +63,5 @@ def _regenerate(args: argparse.Namespace) -> int:
 
     code = regenerate_all(jobs=args.jobs)
     print(f"regenerate: done in {time.time() - started:.0f} s; see results/README.md")
+    print("\n".join(["Left as they are:", *left_out_lines()]))
     return code
