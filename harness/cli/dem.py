@@ -68,7 +68,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         "under stress noise x1 at 0.1 MPa, and write the comparison with the paper to --out. The baseline at "
         "seed 1 is read from the shipped datasets (the default config, a deck with the same dynamics).")
     prot.add_argument("--protocols", nargs="+", choices=_ProtocolNames(), default=None, metavar="PROTOCOL",
-                      help="preparation protocols to compare (default: all)")
+                      help="preparation protocols to compare, of %(choices)s (default: all)")
     prot.add_argument("--geometries", nargs="+", choices=GEOMETRIES, default=list(GEOMETRIES),
                       help="geometries (default: both)")
     prot.add_argument("--seeds", nargs="+", type=whole(0), default=[1], help="DEM seeds")
