@@ -13,6 +13,7 @@ from pathlib import Path
 from ..errors import EXIT_INCOMPLETE, EXIT_OK
 from ..workers import DEFAULT_TIME_LIMIT_S
 from .flags import real, whole, writable_folder
+from .progress import Bar
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -113,27 +114,10 @@ def _bench(args) -> int:
     out = args.out or DEFAULT_RESULTS / "bench" / suite.name
     writable_folder(out.parent, "--out")  # before computing anything
     cache = PointCache(None if args.no_cache else cache_dir(args.cache_dir))
-    bar = None
-
-    def plan(n_cached: int, n_todo: int) -> None:
-        nonlocal bar
-        print(f"bench {suite.name} v{suite.version}: {len(methods)} method(s), {n_cached} point(s) from cache, "
-              f"{n_todo} to compute", file=sys.stderr)
-        if n_todo and not args.no_progress:
-            from tqdm import tqdm
-            bar = tqdm(total=n_todo, unit="pt", dynamic_ncols=True, file=sys.stderr)
-
-    def done(rec) -> None:
-        if not rec.ok:
-            msg = f"FAILED {rec.point.describe()}: {rec.outcome.get('error')}"
-            bar.write(msg, file=sys.stderr) if bar else print(msg, file=sys.stderr)
-        if bar:
-            bar.update(1)
-
-    summary = run_points(pts, cache, executor=args.executor, jobs=args.jobs, scheduler=args.scheduler,
-                         on_plan=plan, on_done=done, time_limit_s=args.time_limit)
-    if bar:
-        bar.close()
+    heading = f"bench {suite.name} v{suite.version}: {len(methods)} method(s), "
+    with Bar(not args.no_progress, unit="pt", heading=heading) as bar:
+        summary = run_points(pts, cache, executor=args.executor, jobs=args.jobs, scheduler=args.scheduler,
+                             on_plan=bar.plan, on_done=bar.done, time_limit_s=args.time_limit)
     tidy = sc.tidy_points(summary.records)
     card = sc.scorecard(tidy, suite.reference)
     card.update(suite={"name": suite.name, "version": suite.version, "title": suite.title, "file": str(suite.path)},

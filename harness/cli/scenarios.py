@@ -13,6 +13,7 @@ from typing import TYPE_CHECKING
 from ..errors import EXIT_INCOMPLETE, EXIT_OK, UserError
 from ..workers import DEFAULT_TIME_LIMIT_S
 from .flags import real, whole, writable_folder
+from .progress import Bar
 from ..paths import DEFAULT_RESULTS, DEFAULT_SCENARIOS
 
 if TYPE_CHECKING:  # the sweep is imported when a command runs: `harness --help` stays fast
@@ -134,30 +135,6 @@ def with_overrides(scenarios: list[Scenario], args) -> list[Scenario]:
     return [apply_overrides(s, assignments) if s.kind == "sweep" else s for s in scenarios]
 
 
-class _Progress:
-    """tqdm bar over the points to compute (ETA included); silent when disabled."""
-
-    def __init__(self, enabled: bool):
-        self.enabled, self.bar = enabled, None
-
-    def plan(self, n_cached: int, n_todo: int) -> None:
-        print(f"{n_cached} point(s) from cache, {n_todo} to compute", file=sys.stderr)
-        if self.enabled and n_todo:
-            from tqdm import tqdm
-            self.bar = tqdm(total=n_todo, unit="pt", dynamic_ncols=True, file=sys.stderr)
-
-    def done(self, rec) -> None:
-        if not rec.ok:
-            msg = f"FAILED {rec.point.describe()}: {rec.outcome.get('error')}"
-            (self.bar.write(msg, file=sys.stderr) if self.bar else print(msg, file=sys.stderr))
-        if self.bar:
-            self.bar.update(1)
-
-    def close(self) -> None:
-        if self.bar:
-            self.bar.close()
-
-
 def execute_run(scenarios: list[Scenario], results_dir: Path, args, *, cache_folder: Path | None = None,
                 where: str | None = None) -> tuple[int, object]:
     """Run the scenarios into results_dir with a progress bar. ``cache_folder``: use this point cache
@@ -169,13 +146,10 @@ def execute_run(scenarios: list[Scenario], results_dir: Path, args, *, cache_fol
     writable_folder(results_dir, "--results-dir")  # before computing anything
     folder = cache_folder or (None if args.no_cache else cache_dir(args.cache_dir))
     cache = PointCache(folder)
-    progress = _Progress(not args.no_progress)
-    try:
+    with Bar(not args.no_progress, unit="pt") as progress:
         regen = run_scenarios(scenarios, results_dir, cache, executor=args.executor, jobs=args.jobs,
                               scheduler=args.scheduler, on_plan=progress.plan, on_done=progress.done,
                               time_limit_s=args.time_limit)
-    finally:
-        progress.close()
     for name, reason in regen.skipped.items():
         print(f"skipped {name}: {reason}", file=sys.stderr)
     summary = regen.summary
