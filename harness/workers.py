@@ -32,6 +32,10 @@ from .errors import UserError
 
 log = logging.getLogger(__name__)
 
+#: how a long library call reports progress: ``progress(done, total, note)`` after each step
+#: (the command-line's ``harness.cli.progress.Bar`` draws it; the library never prints)
+Progress = Callable[[int, int, str], None]
+
 EXECUTORS = ("process", "serial", "dask")
 #: one BLAS thread per worker: the pool provides the parallelism
 _THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "RAYON_NUM_THREADS")
@@ -89,6 +93,30 @@ def execute(fn: Callable[[Any], dict], tasks: Sequence[Any], executor: str = "pr
         yield from _dask(fn, tasks, jobs, scheduler)
     else:
         raise UserError(f"unknown executor {executor!r}; known: {', '.join(EXECUTORS)}")
+
+
+def run_all(fn: Callable[..., Any], tasks: Sequence[tuple], *, jobs: int = 1, progress: Progress | None = None,
+            note: str = "") -> list[Any]:
+    """``[fn(*task) for task in tasks]`` on the process pool (``jobs`` at once), in task order,
+    reporting ``progress(done, total, note)``. A task that raises stops the run: its error is
+    raised again here (a UserError as one, anything else as a RuntimeError naming the task)."""
+    out: list[Any] = [None] * len(tasks)
+    call = functools.partial(_returning, fn)
+    for done, (i, res) in enumerate(execute(call, tasks, executor="process", jobs=jobs), 1):
+        if not res.get("ok"):
+            kind = UserError if res.get("user_error") else RuntimeError
+            raise kind(f"{fn.__name__}, task {i + 1} of {len(tasks)}: {res['error']}")
+        out[i] = res["value"]
+        if progress is not None:
+            progress(done, len(tasks), note)
+    return out
+
+
+def _returning(fn: Callable[..., Any], task: tuple) -> dict[str, Any]:
+    try:
+        return {"ok": True, "value": fn(*task)}
+    except Exception as err:  # noqa: BLE001 -- raised again in the parent (run_all)
+        return {"ok": False, "error": f"{type(err).__name__}: {err}", "user_error": isinstance(err, UserError)}
 
 
 def _serial(fn, tasks, limit: float | None) -> Iterator[tuple[int, dict]]:

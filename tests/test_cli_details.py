@@ -34,7 +34,7 @@ def test_dem_run_progress_only_into_a_terminal(monkeypatch, argv, tty, progress)
     monkeypatch.setattr("sys.stderr", Stderr())
     with pytest.raises(_Stop):
         main(["dem", "run", "--pressure", "1e5", *argv])
-    assert seen["progress"] is progress
+    assert seen["progress"].enabled is progress
 
 
 def test_methods_all_shows_parameters(capsys):

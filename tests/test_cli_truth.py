@@ -52,7 +52,7 @@ def test_every_option_of_every_command_has_help_text():
 
 def test_dataset_build_with_a_name_that_matches_no_run_is_an_error():
     with pytest.raises(UserError, match=r"--only 'uniaxial_E1GPa_P0.1MP_x'.*did you mean uniaxial_E1GPa_P0.1MPa"):
-        build_datasets(REPO / "datasets", only="uniaxial_E1GPa_P0.1MP_x", progress=False)
+        build_datasets(REPO / "datasets", only="uniaxial_E1GPa_P0.1MP_x")
     assert main(["dataset", "build", "--only", "nosuchrun"]) == 2
 
 
@@ -113,15 +113,9 @@ def test_dem_progress_bar_counts_dumped_stages(tmp_path, monkeypatch):
     monkeypatch.setattr(runner, "liggghts_version", lambda: "test")
     monkeypatch.setattr(runner, "_command", lambda n: [sys.executable, str(script)])
     seen = []
-
-    class Recording(runner._progress_bar):
-        def close(self):
-            seen.append(self.bar.n)
-            super().close()
-
-    monkeypatch.setattr(runner, "_progress_bar", Recording)
-    runner._run_liggghts(tmp_path, DemConfig(pressures_pa=(1e5, 2e5)), n_procs=1, timeout_s=60, progress=True)
-    assert seen == [2]
+    runner._run_liggghts(tmp_path, DemConfig(pressures_pa=(1e5, 2e5)), n_procs=1, timeout_s=60,
+                         progress=lambda done, total, note: seen.append((done, total)))
+    assert seen == [(0, 2), (1, 2), (1, 2), (2, 2)]
 
 
 def test_plotted_metrics_have_labels_and_legends_have_units():

@@ -171,7 +171,7 @@ def test_a_killed_dataset_build_leaves_nothing_half_written_and_resumes(tmp_path
     out, runs = tmp_path / "datasets", tmp_path / "runs"
     code = (f"from pathlib import Path; from harness.dem.batch import build_datasets; "
             f"build_datasets(Path({str(out)!r}), spec=Path({str(spec)!r}), cache_dir=Path({str(runs)!r}), "
-            f"jobs=1, progress=False)")
+            f"jobs=1)")
     proc = subprocess.Popen([sys.executable, "-c", code], cwd=tmp_path, start_new_session=True,
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     deadline = time.time() + 120

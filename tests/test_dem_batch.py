@@ -39,7 +39,7 @@ def test_left_out_datasets_are_recorded_until_built(tmp_path, monkeypatch, capsy
     monkeypatch.setattr(batch, "run_dem", lambda *a, **k: fake)
     spec = tmp_path / "datasets.toml"
     spec.write_text("[[run]]\npressures_pa = [1e5, 1e6]\n")
-    out = batch.build_datasets(tmp_path, spec=spec, cache_dir=tmp_path / "runs", executor="serial", progress=False)
+    out = batch.build_datasets(tmp_path, spec=spec, cache_dir=tmp_path / "runs", executor="serial")
     assert out == {"uniaxial_E1GPa_P1MPa": [
         "LEFT OUT uniaxial_E1GPa_P1MPa: stage 1 (1e6 Pa) not at rest: worst particle 3e-4"]}
     record = batch.read_left_out(tmp_path)
@@ -96,13 +96,15 @@ def test_build_goes_through_the_executors(tmp_path, monkeypatch, executor):
         cache, out = tmp_path / "runs", tmp_path / "datasets"
         _cache_run(cache, DemConfig(pressures_pa=(1e5,)), "uniaxial_E1GPa_P0.1MPa")
         _cache_run(cache, DemConfig(geometry="triaxial", pressures_pa=(1e5,)), "triaxial_E1GPa_P0.1MPa")
+        reports = []
         results = batch.build_datasets(out, spec=spec, cache_dir=cache, jobs=2, executor=executor, n_procs=1,
-                                       progress=False)
+                                       progress=lambda done, total, note: reports.append((done, total)))
     finally:
         runner.liggghts_version.cache_clear()
     assert results["uniaxial_E1GPa_P0.1MPa"] == ["uniaxial_E1GPa_P0.1MPa"]
     assert results["triaxial_E1GPa_P0.1MPa"] == ["triaxial_E1GPa_P0.1MPa"]
     assert results["triaxial_E1GPa_P0.5MPa"][0].startswith("FAILED: DemRunError: ERROR: stand-in LIGGGHTS")
+    assert reports == [(1, 3), (2, 3), (3, 3)]
     from harness.data.dataset import Dataset
     from harness.dem.history import thermo_of
 
@@ -117,4 +119,4 @@ def test_build_refuses_zero_ranks(tmp_path):
     from harness.errors import UserError
 
     with pytest.raises(UserError, match="--np must be at least 1"):
-        batch.build_datasets(tmp_path, n_procs=0, progress=False)
+        batch.build_datasets(tmp_path, n_procs=0)

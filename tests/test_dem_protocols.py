@@ -16,7 +16,7 @@ def test_protocols_are_config_fields_and_direct_skips_the_shared_first_stage():
 
 def test_write_up_puts_the_paper_beside_every_state(tmp_path):
     runs = run_study(["baseline", "servo_snapshot"], ["triaxial"], [1], cache_dir=tmp_path / "runs", shipped=SHIPPED,
-                     noise_seeds=[], cached_only=True, progress=False)
+                     noise_seeds=[], cached_only=True)
     assert runs[0]["source"] == "shipped datasets" and not runs[1]["ok"] and "not run" in runs[1]["error"]
     frame = collect(runs)
     assert list(frame["pressure_mpa"]) == [0.1, 0.5, 1.0]

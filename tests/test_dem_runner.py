@@ -100,7 +100,7 @@ def test_unknown_config_key(tmp_path):
 def test_small_packing_end_to_end_and_cached(tmp_path):
     cfg = DemConfig(**SMALL_CONFIG)
     started = time.time()
-    result = run_dem(cfg, cache_dir=tmp_path, progress=False)
+    result = run_dem(cfg, cache_dir=tmp_path)
     assert time.time() - started < 60
     assert not result.cached
     (ds,) = result.datasets
@@ -108,7 +108,7 @@ def test_small_packing_end_to_end_and_cached(tmp_path):
     assert ds.meta["equilibrium"]["equilibrium_residual"] <= 1e-6
     assert ds.meta["provenance"]["liggghts_version"].startswith("LIGGGHTS-PUBLIC 3.8.0")
     started = time.time()
-    again = run_dem(cfg, cache_dir=tmp_path, progress=False)
+    again = run_dem(cfg, cache_dir=tmp_path)
     assert again.cached and time.time() - started < 5
     assert again.datasets[0].n_contacts == ds.n_contacts
 
@@ -118,14 +118,14 @@ def test_state_not_at_rest_is_refused(tmp_path):
     # stop the loading after 30,000 steps: the packing is still moving when dumped
     cfg = DemConfig(**SMALL_CONFIG, chunk_steps=30000, max_stage_steps=30000, settle_steps=1, approach_crossings=0)
     with pytest.raises(DemRunError, match=r"not at rest: \|K_eq f\|/\|K_st f\| = .*rest criterion was never met"):
-        run_dem(cfg, cache_dir=tmp_path, progress=False, max_attempts=1)
+        run_dem(cfg, cache_dir=tmp_path, max_attempts=1)
     attempts = list(tmp_path.glob("*/attempt0/screen.log"))
     assert attempts and "NOTRELAXED" in attempts[0].read_text()
 
 
 @pytest.mark.liggghts
 def test_two_mpi_ranks(tmp_path):
-    result = run_dem(DemConfig(**SMALL_CONFIG), cache_dir=tmp_path, progress=False, n_procs=2)
+    result = run_dem(DemConfig(**SMALL_CONFIG), cache_dir=tmp_path, n_procs=2)
     assert "2 by 1 by 1 MPI" in (result.folder / "attempt0" / "screen.log").read_text() or \
         "1 by 2 by 1 MPI" in (result.folder / "attempt0" / "screen.log").read_text() or \
         "1 by 1 by 2 MPI" in (result.folder / "attempt0" / "screen.log").read_text()
@@ -140,7 +140,7 @@ def test_liggghts_error_is_reported(tmp_path, monkeypatch):
     monkeypatch.setattr(runner, "render", lambda cfg, d: (render(cfg, d), (d / "in.compress").write_text(
         (d / "in.compress").read_text().replace("youngsModulus peratomtype", "youngsModulus peratomtype -"))))
     with pytest.raises(DemRunError, match=r"ERROR.*\n  run folder: .*\n  log tail:"):
-        run_dem(DemConfig(**SMALL_CONFIG), cache_dir=tmp_path, progress=False, max_attempts=1)
+        run_dem(DemConfig(**SMALL_CONFIG), cache_dir=tmp_path, max_attempts=1)
 
 
 def test_missing_binary_gives_install_hint(tmp_path, monkeypatch):
@@ -150,7 +150,7 @@ def test_missing_binary_gives_install_hint(tmp_path, monkeypatch):
     runner.liggghts_version.cache_clear()
     try:
         with pytest.raises(DemRunError, match="apt-get install -y --no-install-recommends liggghts"):
-            run_dem(DemConfig(**SMALL_CONFIG), cache_dir=tmp_path, progress=False)
+            run_dem(DemConfig(**SMALL_CONFIG), cache_dir=tmp_path)
     finally:
         runner.liggghts_version.cache_clear()
 

@@ -20,6 +20,7 @@ import numpy as np
 from ..data.conventions import von_mises
 from ..data.dataset import Dataset
 from ..paths import REFERENCE_DIR
+from ..workers import Progress, execute
 from ..mechanics.equilibrium import contacts_per_particle, equilibrium_report
 from ..io.liggghts_dump import DumpFormatError
 from ..io.liggghts_log import read_markers, read_thermo
@@ -373,12 +374,10 @@ def write_report(frame: "pd.DataFrame", runs: list[dict[str, Any]], out_dir: Pat
 def run_study(names: list[str], geometries: list[str], seeds: list[int], *, cache_dir: Path, shipped: Path,
               jobs: int = 2, executor: str = "process", scheduler: str | None = None, n_procs: int = 1,
               noise_seeds: list[int] = (0, 1, 2), cached_only: bool = False,
-              progress: bool = True) -> list[dict[str, Any]]:
+              progress: Progress | None = None) -> list[dict[str, Any]]:
     """Every run of the study (cached; the baseline at seed 1 comes from the shipped datasets).
-    ``cached_only``: start no LIGGGHTS run; runs not in the cache are reported as not run."""
-    from tqdm.auto import tqdm
-
-    from ..workers import execute
+    ``cached_only``: start no LIGGGHTS run; runs not in the cache are reported as not run.
+    ``progress(done, total, note)`` after each run."""
 
     runs: list[dict[str, Any]] = []
     todo = [n for n in names if n != "baseline"]
@@ -396,9 +395,8 @@ def run_study(names: list[str], geometries: list[str], seeds: list[int], *, cach
                          "pressures_mpa": [p / 1e6 for p in configs(protocol(name), geometry, seed)[index].pressures_pa],
                          "error": "not run (no cached result; the study was reported with --cached-only)"})
         tasks = [(*t, _cached(t) == "stopped") for t in tasks if _cached(t)]
-    bar = tqdm(total=len(tasks), desc="DEM protocol runs", disable=not progress)
-    for _, result in execute(_task, tasks, executor=executor, jobs=jobs, scheduler=scheduler):
+    for done, (_, result) in enumerate(execute(_task, tasks, executor=executor, jobs=jobs, scheduler=scheduler), 1):
         runs.append(result)
-        bar.update(1)
-    bar.close()
+        if progress is not None:
+            progress(done, len(tasks), "")
     return runs

@@ -10,6 +10,7 @@ from typing import TYPE_CHECKING
 from ..paths import SHIPPED
 
 from .flags import whole
+from .progress import Bar
 if TYPE_CHECKING:
     from ..data.dataset import Dataset
 
@@ -137,9 +138,10 @@ def _build(args: argparse.Namespace) -> int:
     from ..dem.batch import build_datasets
     from ..dem.runner import DEFAULT_CACHE
 
-    results = build_datasets(args.out, cache_dir=args.cache or DEFAULT_CACHE, jobs=args.jobs, only=args.only,
-                             rebuild=args.rebuild, executor=args.executor, scheduler=args.scheduler,
-                             n_procs=args.n_procs)
+    with Bar(desc="DEM runs") as bar:
+        results = build_datasets(args.out, cache_dir=args.cache or DEFAULT_CACHE, jobs=args.jobs, only=args.only,
+                                 rebuild=args.rebuild, executor=args.executor, scheduler=args.scheduler,
+                                 n_procs=args.n_procs, progress=bar)
     failed = {k: v for k, v in results.items() if v and v[0].startswith("FAILED")}
     if not results:
         print(f"nothing to build: every matching run is already in {args.out} (--rebuild re-runs them)")

@@ -9,6 +9,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Iterator
 
 from .flags import real, whole
+from .progress import Bar
 from ..dem.config import GEOMETRIES
 
 if TYPE_CHECKING:
@@ -102,9 +103,10 @@ def _run(args: argparse.Namespace) -> int:
     from ..dem.runner import DEFAULT_CACHE, run_dem
 
     cfg = config_from_args(args)
-    result = run_dem(cfg, cache_dir=args.cache or DEFAULT_CACHE, n_procs=args.n_procs,
-                     timeout_s=args.timeout, max_attempts=args.attempts,
-                     progress=not (args.json or args.no_progress) and sys.stderr.isatty())
+    shown = not (args.json or args.no_progress) and sys.stderr.isatty()
+    with Bar(shown, desc=f"DEM {cfg.geometry}", unit="stage", leave=False) as bar:
+        result = run_dem(cfg, cache_dir=args.cache or DEFAULT_CACHE, n_procs=args.n_procs,
+                         timeout_s=args.timeout, max_attempts=args.attempts, progress=bar)
     if args.save:
         if len(args.save) != len(result.datasets):
             raise UserError(f"--save got {len(args.save)} folders for {len(result.datasets)} stages")
@@ -141,9 +143,11 @@ def _protocols(args: argparse.Namespace) -> int:
     from ..analysis.dem_protocols import collect, run_study, write_report
     from ..dem.runner import DEFAULT_CACHE
 
-    runs = run_study(args.protocols or list(_ProtocolNames()), args.geometries, args.seeds, cache_dir=args.cache or DEFAULT_CACHE,
-                     shipped=SHIPPED, jobs=args.jobs, executor=args.executor, scheduler=args.scheduler,
-                     n_procs=args.n_procs, noise_seeds=args.noise_seeds, cached_only=args.cached_only)
+    with Bar(desc="DEM protocol runs") as bar:
+        runs = run_study(args.protocols or list(_ProtocolNames()), args.geometries, args.seeds,
+                         cache_dir=args.cache or DEFAULT_CACHE, shipped=SHIPPED, jobs=args.jobs,
+                         executor=args.executor, scheduler=args.scheduler, n_procs=args.n_procs,
+                         noise_seeds=args.noise_seeds, cached_only=args.cached_only, progress=bar)
     frame = collect(runs)
     command = "harness " + " ".join(shlex.quote(a) for a in sys.argv[1:])
     out = write_report(frame, runs, args.out, command)

@@ -29,7 +29,8 @@ class Bar:
 
             self.bar = tqdm(total=total, desc=self.desc, unit=self.unit, leave=self.leave, dynamic_ncols=True,
                             file=sys.stderr)
-        self.bar.total = total
+        if done < self.bar.n or total != self.bar.total:  # the next phase of the call
+            self.bar.reset(total)
         if note:
             self.bar.set_postfix_str(note, refresh=False)
         self.bar.update(done - self.bar.n)

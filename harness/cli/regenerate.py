@@ -9,6 +9,7 @@ from pathlib import Path
 
 from .flags import whole
 from ..paths import DEFAULT_RESULTS, SHIPPED
+from .progress import Bar
 
 #: result folders this command does not make: (folder, the command that does, the file that
 #: records the git commit it was made at)
@@ -52,7 +53,8 @@ def _regenerate(args: argparse.Namespace) -> int:
         if args.rebuild_datasets:
             from ..dem.batch import build_datasets
 
-            build_datasets(SHIPPED, jobs=args.jobs)
+            with Bar(desc="DEM runs") as bar:
+                build_datasets(SHIPPED, jobs=args.jobs, progress=bar)
         else:
             print("Using the shipped ground-truth datasets (re-run LIGGGHTS with --rebuild-datasets).")
     else:

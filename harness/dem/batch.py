@@ -9,7 +9,7 @@ from pathlib import Path
 
 from ..files import atomic_write_bytes, atomic_write_text
 from ..errors import UserError
-from ..workers import execute
+from ..workers import Progress, execute
 from ..files import read_toml
 from .config import DemConfig
 from .deck import TEMPLATE_DIR
@@ -88,7 +88,7 @@ def run_name(cfg: DemConfig, variant: str | None = None) -> str:
 def _build_one(variant: str | None, cfg: DemConfig, out_dir: Path, cache_dir: Path,
                n_procs: int = 1) -> tuple[list[str], dict[str, str]]:
     """Run (or take from the cache) one listed run; write its accepted stages and its thermo table."""
-    result = run_dem(cfg, cache_dir=cache_dir, progress=False, n_procs=n_procs)
+    result = run_dem(cfg, cache_dir=cache_dir, n_procs=n_procs)
     names = []
     (out_dir / THERMO_DIR).mkdir(parents=True, exist_ok=True)
     attempts = sorted({ds.meta["loading"]["attempt"] for ds in result.datasets})
@@ -120,7 +120,7 @@ def build_task(task: tuple[str | None, DemConfig, str, str, int]) -> dict:
 
 def build_datasets(out_dir: Path, *, spec: Path = DATASET_SPEC, cache_dir: Path = DEFAULT_CACHE,
                    jobs: int = 2, only: str | None = None, rebuild: bool = False,
-                   progress: bool = True, executor: str = "process", scheduler: str | None = None,
+                   progress: Progress | None = None, executor: str = "process", scheduler: str | None = None,
                    n_procs: int = 1) -> dict[str, list[str]]:
     """Run (or fetch from the cache) every listed run; save its stages under out_dir.
 
@@ -129,10 +129,8 @@ def build_datasets(out_dir: Path, *, spec: Path = DATASET_SPEC, cache_dir: Path 
     ``scheduler``, whose workers must see ``out_dir`` and ``cache_dir``), each LIGGGHTS run
     with ``n_procs`` MPI ranks. Returns {run label: dataset names or ['FAILED: reason']};
     a failing run is recorded in LEFT_OUT.json, not fatal, so one stubborn packing never
-    costs the others.
+    costs the others. ``progress(done, total, note)`` after each run.
     """
-    from tqdm.auto import tqdm
-
     runs = load_spec(spec)
     matching = [(v, c) for v, c in runs
                 if only is None or any(only in dataset_name(c, p, v) for p in c.pressures_pa)]
@@ -150,8 +148,7 @@ def build_datasets(out_dir: Path, *, spec: Path = DATASET_SPEC, cache_dir: Path 
         return results
     tasks = [(v, c, str(out_dir), str(cache_dir), n_procs) for v, c in todo]
     labels = [dataset_name(c, c.pressures_pa[-1], v) for v, c in todo]
-    bar = tqdm(total=len(tasks), desc="DEM runs", disable=not progress)
-    for i, outcome in execute(build_task, tasks, executor=executor, jobs=jobs, scheduler=scheduler):
+    for done, (i, outcome) in enumerate(execute(build_task, tasks, executor=executor, jobs=jobs, scheduler=scheduler), 1):
         variant, cfg = todo[i]
         if outcome["ok"]:
             _record(out_dir, outcome["names"], outcome["left_out"], cfg)
@@ -160,6 +157,6 @@ def build_datasets(out_dir: Path, *, spec: Path = DATASET_SPEC, cache_dir: Path 
             log.warning("%s failed: %s", labels[i], outcome["error"])
             results[labels[i]] = [f"FAILED: {outcome['error']}"]
             _record(out_dir, [], {dataset_name(cfg, p, variant): outcome["error"] for p in cfg.pressures_pa}, cfg)
-        bar.update(1)
-    bar.close()
+        if progress is not None:
+            progress(done, len(tasks), labels[i])
     return results

@@ -1,8 +1,8 @@
 """Run LIGGGHTS on a rendered deck, accept or retry, and cache the ground-truth datasets.
 
 ``run_dem(cfg)`` renders the deck into ``<cache>/<key>/attempt<k>/``, runs ``liggghts``
-(under ``mpirun`` for ``n_procs > 1``) with a timeout and a progress bar, assembles each
-stage into a Dataset, measures equilibrium on it and, when it is not met, relaxes longer
+(under ``mpirun`` for ``n_procs > 1``) with a timeout, reporting the stages done to a
+``progress`` callback, assembles each stage into a Dataset, measures equilibrium on it and, when it is not met, relaxes longer
 (tighter rest criteria) and then retries with another seed. The accepted datasets are
 saved under ``<cache>/<key>/stage<k>/``; asking again for the same key costs nothing.
 """
@@ -27,6 +27,7 @@ from ..mechanics.equilibrium import equilibrium_report
 from ..errors import UserError
 from ..io.liggghts_log import read_markers, read_thermo
 from ..provenance import provenance
+from ..workers import Progress
 from .assemble import assemble_stage, atom_force_mismatch
 from .config import DemConfig
 from .deck import DECK_NAME, WALLS, render, servo_walls, template_hash
@@ -102,7 +103,7 @@ def load_cached(cfg: DemConfig, cache_dir: Path = DEFAULT_CACHE) -> DemResult | 
 
 
 def run_dem(cfg: DemConfig, *, cache_dir: Path = DEFAULT_CACHE, n_procs: int = 1, timeout_s: float = 3600.0,
-            max_attempts: int = 3, progress: bool = True) -> DemResult:
+            max_attempts: int = 3, progress: Progress | None = None) -> DemResult:
     """Accepted ground-truth datasets (one per pressure stage) of ``cfg``, cached.
 
     Each stage is accepted on its own: attempts go on (relax longer, then new seeds)
@@ -164,7 +165,7 @@ def run_dem(cfg: DemConfig, *, cache_dir: Path = DEFAULT_CACHE, n_procs: int = 1
 
 
 def run_attempt(cfg: DemConfig, run_dir: Path, *, n_procs: int = 1, timeout_s: float = 3600.0,
-                progress: bool = False) -> tuple[list[Dataset], list[dict], list[str | None]]:
+                progress: Progress | None = None) -> tuple[list[Dataset], list[dict], list[str | None]]:
     """One attempt in a fresh ``run_dir``, no retry: every dumped stage's dataset, its
     equilibrium figures, and why it is not accepted (None = accepted)."""
     if run_dir.exists():
@@ -183,12 +184,13 @@ def _command(n_procs: int) -> list[str]:
     return [mpirun, "--allow-run-as-root", "--oversubscribe", "-np", str(n_procs), LIGGGHTS, "-in", DECK_NAME]
 
 
-def _run_liggghts(run_dir: Path, cfg: DemConfig, *, n_procs: int, timeout_s: float, progress: bool) -> None:
+def _run_liggghts(run_dir: Path, cfg: DemConfig, *, n_procs: int, timeout_s: float,
+                  progress: Progress | None) -> None:
     """Run the deck in ``run_dir``; raise DemRunError with the ERROR line and log tail."""
     liggghts_version()  # clear error when the binary is missing
     screen = run_dir / "screen.log"
     tail: deque[str] = deque(maxlen=25)
-    bar = _progress_bar(cfg, progress)
+    report = _StageReport(len(cfg.pressures_pa), progress)
     started = time.time()
     error_line = None
     header: list[str] | None = None
@@ -205,9 +207,9 @@ def _run_liggghts(run_dir: Path, cfg: DemConfig, *, n_procs: int, timeout_s: flo
                 elif fields[:1] == ["Step"]:
                     header = fields
                 elif header and len(fields) == len(header) and fields[0].isdigit():
-                    bar.thermo(dict(zip(header, fields)))
+                    report.thermo(dict(zip(header, fields)))
                 elif line.startswith("HARNESS STAGE") and fields[2].isdigit() and fields[3] in ("START", "DUMPED"):
-                    bar.stage(int(fields[2]), done=fields[3] == "DUMPED")
+                    report.stage(int(fields[2]), done=fields[3] == "DUMPED")
                 if time.time() - started > timeout_s:
                     proc.kill()
                     raise DemRunError(f"LIGGGHTS timed out after {timeout_s:.0f} s in {run_dir}; last lines:\n"
@@ -216,34 +218,31 @@ def _run_liggghts(run_dir: Path, cfg: DemConfig, *, n_procs: int, timeout_s: flo
         finally:
             if proc.poll() is None:
                 proc.kill()
-            bar.close()
     if error_line or rc != 0:
         what = error_line or f"LIGGGHTS exited with code {rc}"
         raise DemRunError(f"{what}\n  run folder: {run_dir}\n  log tail:\n    " + "\n    ".join(tail))
 
 
-class _progress_bar:
-    """tqdm bar over stages with the step, kinetic energy and servo force error."""
+class _StageReport:
+    """Reports the stages dumped of ``total``, noting the stage, step, kinetic energy and servo force error."""
 
-    def __init__(self, cfg: DemConfig, enabled: bool):
-        from tqdm.auto import tqdm
-
-        self.bar = tqdm(total=len(cfg.pressures_pa), desc=f"DEM {cfg.geometry}", unit="stage",
-                        disable=not enabled, leave=False)
-        self.current = -1
+    def __init__(self, total: int, progress: Progress | None):
+        self.total, self.progress = total, progress
+        self.current, self.dumped = -1, 0
 
     def stage(self, k: int, done: bool = False) -> None:
-        """Stage k started, or (``done``) was dumped: then the bar moves on by one."""
+        """Stage k started, or (``done``) was dumped."""
         self.current = k
-        if done:
-            self.bar.update(1)
+        self.dumped += bool(done)
+        self._report("")
 
     def thermo(self, row: dict) -> None:
-        self.bar.set_postfix_str(f"stage {max(self.current, 0)} step {row.get('Step')} "
-                                 f"KE {float(row.get('KinEng', 'nan')):.2e} J ferr {float(row.get('ferr', 'nan')):.1e}")
+        self._report(f"stage {max(self.current, 0)} step {row.get('Step')} "
+                     f"KE {float(row.get('KinEng', 'nan')):.2e} J ferr {float(row.get('ferr', 'nan')):.1e}")
 
-    def close(self) -> None:
-        self.bar.close()
+    def _report(self, note: str) -> None:
+        if self.progress is not None:
+            self.progress(self.dumped, self.total, note)
 
 
 def assemble_run(run_dir: Path, cfg: DemConfig) -> tuple[list[Dataset], list[dict], list[str | None]]:
