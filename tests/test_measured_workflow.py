@@ -145,7 +145,7 @@ def test_validation_grid_mode_on_a_tiny_grid(tmp_path, small):
                 "materials": {**small.meta["materials"], "youngs_modulus_pa": e_gpa * 1e9}}
         small.replace(meta=meta).save(root / meta["name"])
     out = tmp_path / "val"
-    table = run_validation(out=out, replicates=2, progress=False, root=root, workers=1,
+    table = run_validation(out=out, replicates=2, root=root, workers=1,
                            fit_path=out / "regression.json", points_path=out / "points.csv")
     assert len(table) == 2 and table["A"].iloc[1] == pytest.approx(10 * table["A"].iloc[0], rel=0.2)
     for col in ("f_e_true", "f_e_mc", "f_e_reg", "f_e_reg_loo", "theta_e_true", "theta_e_mc", "coverage_2rmse"):

@@ -94,3 +94,24 @@ def test_kill_9_of_a_run_leaves_no_worker(tmp_path, small_dir):  # noqa: F811 --
     finally:
         with contextlib.suppress(ProcessLookupError):
             os.killpg(proc.pid, signal.SIGKILL)
+
+
+def _power(x: int, p: int) -> int:
+    if x < 0:
+        from harness.errors import UserError
+        raise UserError(f"negative {x}")
+    time.sleep(0.05 * (3 - x))  # the first tasks finish last
+    return x ** p
+
+
+@pytest.mark.parametrize("jobs", [1, 2])
+def test_run_all_keeps_the_task_order_reports_progress_and_raises_a_task_error(jobs):
+    from harness.errors import UserError
+    from harness.workers import run_all
+
+    seen = []
+    assert run_all(_power, [(0, 2), (1, 2), (2, 2), (3, 2)], jobs=jobs,
+                   progress=lambda done, total, note: seen.append((done, total, note)), note="sq") == [0, 1, 4, 9]
+    assert seen == [(k, 4, "sq") for k in range(1, 5)]
+    with pytest.raises(UserError, match=r"_power, task 2 of 2: UserError: negative -1"):
+        run_all(_power, [(1, 1), (-1, 1)], jobs=jobs)

@@ -9,6 +9,7 @@ from pathlib import Path
 
 from ..errors import UserError
 from .flags import real, whole
+from .progress import Bar
 
 INFER_HELP = """\
 Infer the contact forces of a measured-data folder and estimate their errors without
@@ -167,8 +168,9 @@ def run_export(args: argparse.Namespace) -> int:
 def run_validate(args: argparse.Namespace) -> int:
     from ..measured.validation import run_validation
 
-    table = run_validation(out=args.out, replicates=args.replicates, refit=args.refit,
-                           progress=not args.no_progress, sweep_dataset=args.sweep, workers=args.workers)
+    with Bar(not args.no_progress, desc="measured validation") as bar:
+        table = run_validation(out=args.out, replicates=args.replicates, refit=args.refit,
+                               progress=bar, sweep_dataset=args.sweep, workers=args.workers)
     cols = [c for c in ("dataset", "A", "f_e_true", "f_e_reg_loo", "f_e_best_loo", "f_e_mc", "theta_e_true",
                         "theta_e_reg_loo", "theta_e_best_loo", "theta_e_mc", "coverage_2rmse") if c in table]
     print(table[cols].to_string(index=False, float_format=lambda v: f"{v:.3g}"))

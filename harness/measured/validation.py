@@ -14,7 +14,6 @@ import json
 import logging
 import tempfile
 import time
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 from typing import Any
 
@@ -23,6 +22,7 @@ import pandas as pd
 
 from ..analysis.regression_fit import BANDS
 from ..errors import UserError
+from ..workers import Progress, run_all
 from .recommend import RECOMMENDATION, advice_text, write_recommendations
 from .regression import (OWN_FIT, OWN_POINTS, REPO, RegressionFit, fit_from_points, fit_points, grid_names,
                          load_regression, regression_points, write_own_fit)
@@ -113,25 +113,6 @@ def validate_one(path: Path, k: int, replicates: int, fit: RegressionFit | None,
     return row
 
 
-def _pool_map(fn, jobs: list[tuple], workers: int, progress: bool, desc: str) -> list:
-    from tqdm import tqdm
-
-    out = [None] * len(jobs)
-    bar = tqdm(total=len(jobs), desc=desc, disable=not progress)
-    if workers <= 1:
-        for i, job in enumerate(jobs):
-            out[i] = fn(*job)
-            bar.update(1)
-    else:
-        with ProcessPoolExecutor(max_workers=workers) as pool:
-            futures = {pool.submit(fn, *job): i for i, job in enumerate(jobs)}
-            for fut in as_completed(futures):
-                out[futures[fut]] = fut.result()
-                bar.update(1)
-    bar.close()
-    return out
-
-
 def _points_one(path: Path, k: int, noise_scale: float = 1.0) -> pd.DataFrame:
     # same draws as regression_points over the full list: default_rng([seed, k, rep])
     from .regression import FIT_REPLICATES, FIT_SEED
@@ -140,7 +121,7 @@ def _points_one(path: Path, k: int, noise_scale: float = 1.0) -> pd.DataFrame:
                              noise_scales=[noise_scale])
 
 
-def run_validation(out: Path | None = None, replicates: int = 8, refit: bool = False, progress: bool = True,
+def run_validation(out: Path | None = None, replicates: int = 8, refit: bool = False, progress: Progress | None = None,
                    root: Path = SHIPPED, workers: int | None = None,
                    sweep_dataset: str | Path | None = None, n_sweep: int = 12,
                    fit_path: Path = OWN_FIT, points_path: Path = OWN_POINTS) -> pd.DataFrame:
@@ -178,7 +159,8 @@ def run_validation(out: Path | None = None, replicates: int = 8, refit: bool = F
     jobs = [(p, k, sc) for k, (p, sc) in enumerate(zip(paths, scales))]
     if mode == "grid":
         if refit or not fit_path.is_file():
-            points = pd.concat(_pool_map(_points_one, jobs, workers, progress, "regression fit"), ignore_index=True)
+            points = pd.concat(run_all(_points_one, jobs, jobs=workers, progress=progress, note="regression fit"),
+                               ignore_index=True)
             write_own_fit(points, fit_path, points_path)
         fit = load_regression("fig17") if fit_path == OWN_FIT else None
         if fit is None:
@@ -187,13 +169,14 @@ def run_validation(out: Path | None = None, replicates: int = 8, refit: bool = F
         points = fit_points(fit)  # the table this fit was made on, for the leave-one-out refits
         key = "dataset"
     else:
-        points = pd.concat(_pool_map(_points_one, jobs, workers, progress, "regression fit"), ignore_index=True)
+        points = pd.concat(run_all(_points_one, jobs, jobs=workers, progress=progress, note="regression fit"),
+                           ignore_index=True)
         points["case"] = np.repeat(np.arange(len(jobs)), len(points) // len(jobs))
         fit = fit_from_points(points[points["ok"]], f"{path.name} noise sweep (provisional, same packing)")
         key = "case"
     fit_seconds = time.perf_counter() - t0
-    rows = _pool_map(validate_one, [(p, k, replicates, fit, sc) for p, k, sc in jobs], workers, progress,
-                     "validation")
+    rows = run_all(validate_one, [(p, k, replicates, fit, sc) for p, k, sc in jobs], jobs=workers, progress=progress,
+                   note="validation")
     table = pd.DataFrame(rows)
     table["case"] = np.arange(len(table))
     if points is not None and fit is not None:  # leave-one-out regression: the fit never saw this case
