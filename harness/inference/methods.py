@@ -31,12 +31,11 @@ import numpy as np
 from ..data.dataset import Dataset
 from ..errors import UserError
 from ..registry import METHODS, Entry
+from .solution import STATUSES
 
 if TYPE_CHECKING:
     from .api import InferenceSettings
 
-STATUSES = ("optimal", "inaccurate", "infeasible", "unbounded", "max_iter", "time_limit",
-            "numerical_error", "failed")
 
 
 @dataclass(frozen=True)
