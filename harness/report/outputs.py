@@ -26,12 +26,12 @@ from scipy import stats
 
 from ..inference.metrics import DEGENERATE_ZEROED, metric_facts
 from ..provenance import provenance
+from ..sweep.model import DATASET_COLUMNS
 from ..sweep.runner import PointRecord, RunSummary
 from ..sweep.spec import Scenario
 
 log = logging.getLogger(__name__)
 
-DATASET_COLUMNS = ("dataset", "geometry", "pressure_pa", "youngs_modulus_pa", "n_particles", "size_ratio")
 NON_METRICS = {"replicate", "seed", "elapsed_s", "cached", "ok", "in_means", "identified", "certified"}
 #: solver statuses whose point enters means and fits ("ok": an evaluator without a solver)
 OPTIMAL = ("optimal", "ok")

@@ -8,6 +8,8 @@ from typing import Any
 
 from ..registry import DEFAULT_EVALUATOR, DEFAULT_SETTINGS_TABLE
 
+#: columns of the tidy table taken from each point's dataset (an axis may be named after one)
+DATASET_COLUMNS = ("dataset", "geometry", "pressure_pa", "youngs_modulus_pa", "n_particles", "size_ratio")
 #: columns of the tidy table that an axis may not be named after (an axis named like a
 #: dataset column, e.g. ``geometry``, must carry the same values)
 RESERVED = {"replicate", "chain", "seed", "ok", "status", "failure", "cached", "elapsed_s", "n_replicates"}

@@ -10,6 +10,7 @@ from typing import TYPE_CHECKING, Any
 from ..errors import UserError
 from ..data.perturbations import check_step
 from ..registry import EVALUATORS, PERTURBATIONS
+from .model import DATASET_COLUMNS
 
 if TYPE_CHECKING:
     from .model import Point, Scenario
@@ -24,7 +25,6 @@ CONTACT_ARRAYS = ("f_gt_norm", "f_se_norm", "fn_se_norm", "f_e_norm", "theta_deg
 OUTPUT_KEYS = ("plot", "x", "y", "hue", "metrics", "table", "contact_arrays", "bins", "gaussian", "gaussian_of",
                "logx", "logy", "n_bins", "ranges", "ncols", "x_label", "x_scale", "published", "fits")
 TRENDS = ("increasing", "decreasing", "flat", "below", "above")
-DATASET_COLUMNS = ("dataset", "geometry", "pressure_pa", "youngs_modulus_pa", "n_particles", "size_ratio")
 
 
 def validate_scenario(scenario: Scenario, points: list[Point], resolve=None) -> None:
