@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import os
 import sys
 from pathlib import Path
@@ -89,7 +88,7 @@ def _parameters_text(row: dict) -> str:
 
 def _bench(args) -> int:
     from ..errors import UserError
-    from ..files import atomic_folder
+    from ..files import atomic_folder, json_default
     from ..provenance import provenance
     from ..registry import METHODS
     from ..sweep.cache import PointCache, cache_dir
@@ -127,13 +126,13 @@ def _bench(args) -> int:
                 provenance=provenance())
     with atomic_folder(out) as tmp:
         tidy.to_csv(tmp / "points.csv", index=False)
-        (tmp / "scorecard.json").write_text(json.dumps(card, indent=2, default=_json) + "\n")
+        (tmp / "scorecard.json").write_text(json.dumps(card, indent=2, default=json_default) + "\n")
         (tmp / "scorecard.md").write_text(sc.markdown(card, suite.title))
         _scorecard_csv(card).to_csv(tmp / "scorecard.csv", index=False)
         sc.figures(card, tmp)
     if args.save_baseline:
         from ..files import atomic_write_text
-        atomic_write_text(args.save_baseline, json.dumps(card, indent=2, default=_json) + "\n")
+        atomic_write_text(args.save_baseline, json.dumps(card, indent=2, default=json_default) + "\n")
     code = 0
     if args.baseline:
         base = sc.load_scorecard(args.baseline)
@@ -152,7 +151,7 @@ def _bench(args) -> int:
               f"{len(moves) - len(worse) - better} changed (no direction) cell(s)", file=sys.stderr)
         code = 1 if worse else 0
     if args.json:
-        print(json.dumps(card, indent=2, default=_json))
+        print(json.dumps(card, indent=2, default=json_default))
     else:
         print(f"wrote {out}/ (scorecard.md, scorecard.csv, scorecard.json, heatmap.png, error_vs_time.png)")
         for label, t in card["totals"].items():
@@ -171,11 +170,3 @@ def _scorecard_csv(card):
     rows = [{"method": m, "error": e, **{k: v for k, v in c.items() if k != "failures"}}
             for m, cells in card["cells"].items() for e, c in cells.items()]
     return pd.DataFrame(rows)
-
-
-def _json(o):
-    if isinstance(o, float) and not math.isfinite(o):
-        return None
-    if hasattr(o, "item"):
-        return o.item()
-    raise TypeError(f"not JSON-serialisable: {type(o).__name__}")

@@ -28,9 +28,7 @@ from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
-from ..files import STALE_TMP_S, atomic_write_text
+from ..files import STALE_TMP_S, atomic_write_text, json_default
 from ..data.perturbations import chain_draws
 from ..paths import DEFAULT_POINT_CACHE
 from ..registry import EVALUATORS, PERTURBATIONS, code_hash
@@ -160,7 +158,7 @@ class PointCache:
         entry = {**entry, "key": key,
                  "stored_utc": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")}
         try:
-            atomic_write_text(self.path(key), json.dumps(entry, default=_json_default))
+            atomic_write_text(self.path(key), json.dumps(entry, default=json_default))
         except OSError as err:
             self._cannot_write(err)
 
@@ -185,11 +183,3 @@ def entry_matches(entry: Any, key: str) -> bool:
     if not isinstance(entry, dict) or entry.get("key") != key:
         return False
     return "material" not in entry or point_key(entry["material"]) == key
-
-
-def _json_default(o: Any) -> Any:
-    if isinstance(o, np.generic):
-        return o.item()
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    raise TypeError(f"not JSON-serialisable: {type(o).__name__}")
