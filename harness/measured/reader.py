@@ -98,9 +98,65 @@ def read_measured(folder: str | Path) -> MeasuredData:
     cfg = load_config(folder / CONFIG_NAME)
     cfg.inference_settings()  # unknown [inference] keys fail now, not after reading the tables
     warnings: list[str] = []
-    L, S = cfg.length_unit_m, cfg.stress_unit_pa
+    pa = _particles(folder, cfg, warnings)
+    wa = _walls(folder, cfg, pa.index_of)
+    ct = read_table(find_table(folder, "contacts"), "contacts")
+    cid = ct.text("id")
+    if not len(cid):
+        raise MeasuredDataError(f"{ct.path}: no contacts (the table has only its header)")
+    ct.ids = cid
+    ct.fail((cid == "").to_numpy(), "blank contact id")
+    ct.unique(cid, "contact id")
+    p, q, w, swapped = _contact_bodies(ct, pa, wa)
+    is_wall = q == WALL
+    point = np.column_stack([ct.numbers(c) for c in ("x", "y", "z")]) * cfg.length_unit_m
+    _check_duplicates(ct, pa, wa, p, q, w, cid)
+    if is_wall.any() and not len(wa.name):
+        raise MeasuredDataError(f"{folder}: contacts with walls need a walls table (walls.csv or walls.parquet)")
+    _check_contact_points(ct, cfg, pa, wa, p, q, w, point)
+    normal = _normals(ct, pa, wa, p, q, w, swapped, point)
+    mu = _friction(ct, cfg, is_wall)
+    ds = Dataset(
+        particle_id=pa.pid, centre_m=pa.centre, radius_m=pa.radius, volume_m3=pa.volume, stress_pa=pa.stress,
+        contact_p=p, contact_q=q, contact_wall=w, contact_point_m=point, contact_normal=normal,
+        contact_friction=mu, force_n=None, wall_name=wa.name, wall_normal=wa.normal,
+        wall_point_m=wa.point, meta=_meta(cfg, folder),
+    )
+    warnings += topology_warnings(ds, pa.table)
+    for text in warnings:
+        log.info("%s", text)
+    sources = {"particles": str(pa.table.path), "contacts": str(ct.path), "config": cfg.path}
+    if wa.path is not None:
+        sources["walls"] = str(wa.path)
+    return MeasuredData(ds, cfg, cid.to_numpy(str), folder, tuple(warnings), sources)
 
-    # ---- particles
+
+@dataclass(frozen=True)
+class _Particles:
+    """The particles table read and converted (SI), and each id's row (``index_of``: id text -> row)."""
+
+    table: Table
+    pid: np.ndarray
+    centre: np.ndarray
+    radius: np.ndarray
+    volume: np.ndarray
+    stress: np.ndarray
+    index_of: pd.Series
+
+
+@dataclass(frozen=True)
+class _Walls:
+    """The walls table (none: no walls) read and converted; ``index``: wall name -> row."""
+
+    path: Path | None
+    name: tuple[str, ...]
+    normal: np.ndarray
+    point: np.ndarray
+    index: pd.Series
+
+
+def _particles(folder: Path, cfg: MeasuredConfig, warnings: list[str]) -> _Particles:
+    L, S = cfg.length_unit_m, cfg.stress_unit_pa
     pt = read_table(find_table(folder, "particles"), "particles")
     pid = pt.numbers("id")
     pt.fail(pid != np.round(pid), lambda r: f"particle id {show(pid[r])} is not an integer")
@@ -137,8 +193,11 @@ def read_measured(folder: str | Path) -> MeasuredData:
     if sign_warning:
         warnings.append(f"{pt.path}: {sign_warning}")
     index_of = pd.Series(np.arange(len(pid)), index=pid.astype(str))
+    return _Particles(pt, pid, centre, radius, volume, stress, index_of)
 
-    # ---- walls
+
+def _walls(folder: Path, cfg: MeasuredConfig, index_of: pd.Series) -> _Walls:
+    L = cfg.length_unit_m
     wall_path = find_table(folder, "walls", required=False)
     wall_name: tuple[str, ...] = ()
     wall_normal, wall_point = np.zeros((0, 3)), np.zeros((0, 3))
@@ -157,15 +216,13 @@ def read_measured(folder: str | Path) -> MeasuredData:
         wall_normal = wall_normal / length[:, None]
         wall_point = np.column_stack([wt.numbers(c) for c in ("x", "y", "z")]) * L
     wall_of = pd.Series(np.arange(len(wall_name)), index=list(wall_name), dtype=np.int64)
+    return _Walls(wall_path, wall_name, wall_normal, wall_point, wall_of)
 
-    # ---- contacts
-    ct = read_table(find_table(folder, "contacts"), "contacts")
-    cid = ct.text("id")
-    if not len(cid):
-        raise MeasuredDataError(f"{ct.path}: no contacts (the table has only its header)")
-    ct.ids = cid
-    ct.fail((cid == "").to_numpy(), "blank contact id")
-    ct.unique(cid, "contact id")
+
+def _contact_bodies(ct: Table, pa: _Particles, wa: _Walls) -> tuple[np.ndarray, ...]:
+    """(p, q, wall, swapped) per contact: p the particle, q the other particle or WALL, the
+    wall's row (WALL when none), and whether body1 was the wall."""
+    index_of, wall_of, wall_name, pid = pa.index_of, wa.index, wa.name, pa.pid
     body_index, body_wall = [], []
     for col in ("body1", "body2"):
         txt = ct.text(col)
@@ -198,10 +255,13 @@ def read_measured(folder: str | Path) -> MeasuredData:
     p = np.where(swapped, p2, p1)
     q = np.where(swapped, WALL, p2)
     w = np.where(swapped, w1, np.where(p2 < 0, w2, WALL))
-    is_wall = q == WALL
-    point = np.column_stack([ct.numbers(c) for c in ("x", "y", "z")]) * L
+    return p, q, w, swapped
 
-    # duplicates: the same particle pair, or the same particle against the same wall
+
+def _check_duplicates(ct: Table, pa: _Particles, wa: _Walls, p: np.ndarray, q: np.ndarray, w: np.ndarray,
+                      cid: pd.Series) -> None:
+    """The same particle pair twice, or the same particle against the same wall twice."""
+    pid, wall_name, is_wall = pa.pid, wa.name, q == WALL
     lo = np.where(is_wall, p, np.minimum(p, q))
     hi = np.where(is_wall, -1 - w, np.maximum(p, q))
     key = pd.Series(list(zip(lo.tolist(), hi.tolist())))
@@ -214,12 +274,13 @@ def read_measured(folder: str | Path) -> MeasuredData:
                   else f"particles {pid[p[r]]} and {pid[q[r]]}")
         ct.fail(dup, f"duplicate contact between {bodies} (already contact id {cid.iloc[first]!r})")
 
-    # contact points near both bodies' surfaces
+
+def _check_contact_points(ct: Table, cfg: MeasuredConfig, pa: _Particles, wa: _Walls, p: np.ndarray,
+                          q: np.ndarray, w: np.ndarray, point: np.ndarray) -> None:
+    """Every contact point near both bodies' surfaces (within [validation] contact_point_tolerance radii)."""
+    pid, centre, radius, wall_name, is_wall, L = pa.pid, pa.centre, pa.radius, wa.name, q == WALL, cfg.length_unit_m
     tol = cfg.contact_point_tolerance
-    if is_wall.any() and not len(wall_name):
-        raise MeasuredDataError(f"{folder}: contacts with walls need a walls table (walls.csv or walls.parquet)")
-    gap_p, gap_q = surface_gaps(point, centre, radius, p, q, is_wall, w, wall_point, wall_normal)
-    qq = np.where(is_wall, 0, q)  # a particle index for every row (walls masked below)
+    gap_p, gap_q = surface_gaps(point, centre, radius, p, q, is_wall, w, wa.point, wa.normal)
     far_p, far_q = gap_p > tol, gap_q > tol
     if unit_error := contact_scale_mismatch(centre, radius, p, q, is_wall, far_p | far_q, cfg.length_unit, L):
         raise MeasuredDataError(f"{ct.path}: {unit_error}")
@@ -230,7 +291,13 @@ def read_measured(folder: str | Path) -> MeasuredData:
                               f"contact point is {gap_q[r]:.3g} radii from the surface of particle {pid[q[r]]}")
                              + f" (tolerance {tol:g}; [validation] contact_point_tolerance)")
 
-    # normals: into p(a)
+
+def _normals(ct: Table, pa: _Particles, wa: _Walls, p: np.ndarray, q: np.ndarray, w: np.ndarray,
+             swapped: np.ndarray, point: np.ndarray) -> np.ndarray:
+    """Unit normals into p(a): as given (nx, ny, nz), else from the centres or the wall; checked."""
+    pid, centre, wall_name, wall_normal, wall_point = pa.pid, pa.centre, wa.name, wa.normal, wa.point
+    is_wall = q == WALL
+    qq = np.where(is_wall, 0, q)  # a particle index for every row (walls masked below)
     if "nx" in ct.frame:
         normal = np.column_stack([ct.numbers(c) for c in ("nx", "ny", "nz")])
         length = np.linalg.norm(normal, axis=1)
@@ -254,8 +321,11 @@ def read_measured(folder: str | Path) -> MeasuredData:
         side = np.einsum("ij,ij->i", centre[p] - wall_point[w.clip(0)], wall_normal[w.clip(0)]) <= 0
         ct.fail(side & is_wall, lambda r: f"particle {pid[p[r]]} is behind wall {wall_name[w[r]]!r}; "
                                           "a wall's normal must point into the packing")
+    return normal
 
-    # friction
+
+def _friction(ct: Table, cfg: MeasuredConfig, is_wall: np.ndarray) -> np.ndarray:
+    """The friction coefficient of every contact: the mu column, else the [material] constants."""
     if "mu" in ct.frame:
         mu = ct.numbers("mu")
         ct.fail(mu < 0, "friction coefficient mu must be >= 0")
@@ -264,7 +334,10 @@ def read_measured(folder: str | Path) -> MeasuredData:
             raise MeasuredDataError(f"{cfg.path}: [material] friction_particle_wall is required: "
                                     f"{ct.path} has {int(is_wall.sum())} wall contacts (or give a mu column)")
         mu = np.where(is_wall, cfg.friction_pw if cfg.friction_pw is not None else 0.0, cfg.friction_pp)
+    return mu
 
+
+def _meta(cfg: MeasuredConfig, folder: Path) -> dict:
     materials = {"youngs_modulus_pa": cfg.youngs_modulus_pa, "friction_pp": cfg.friction_pp}
     if cfg.friction_pw is not None:
         materials["friction_pw"] = cfg.friction_pw
@@ -273,19 +346,7 @@ def read_measured(folder: str | Path) -> MeasuredData:
     meta = {"name": cfg.name or folder.name, "materials": materials,
             "measured": {"folder": str(folder), "length_unit": cfg.length_unit, "stress_unit": cfg.stress_unit,
                          "stress_noise_sd_pa": list(cfg.stress_noise_sd_pa)}}
-    ds = Dataset(
-        particle_id=pid, centre_m=centre, radius_m=radius, volume_m3=volume, stress_pa=stress,
-        contact_p=p, contact_q=q, contact_wall=w, contact_point_m=point, contact_normal=normal,
-        contact_friction=mu, force_n=None, wall_name=wall_name, wall_normal=wall_normal,
-        wall_point_m=wall_point, meta=meta,
-    )
-    warnings += topology_warnings(ds, pt)
-    for text in warnings:
-        log.info("%s", text)
-    sources = {"particles": str(pt.path), "contacts": str(ct.path), "config": cfg.path}
-    if wall_path is not None:
-        sources["walls"] = str(wall_path)
-    return MeasuredData(ds, cfg, cid.to_numpy(str), folder, tuple(warnings), sources)
+    return meta
 
 
 def _radius_volume_check(pt: Table, radius: np.ndarray, volume: np.ndarray, cfg: MeasuredConfig,
