@@ -282,8 +282,37 @@ def read_dataset(folder: str | Path, dataset_type: type):
     counts = meta.pop("counts", {})  # properties of the files, not of the dataset
     meta.pop("format_version", None)
 
-    # ---- particles
     pt = _read(folder, "particles", counts)
+    pid, centre, radius, volume, stress = _particle_columns(pt)
+    wall_name, wall_normal, wall_point = _wall_columns(_read(folder, "walls", counts, required=False))
+    ct = _read(folder, "contacts", counts)
+    if not len(ct.frame):
+        raise DatasetError(f"{ct.path}: no contacts (the table has no rows); nothing to infer")
+    p_id, q_id, p, q, w = _contact_bodies(folder, ct, pt, pid, wall_name)
+    normal, point, virtual, measured = _contact_geometry(ct, (p_id, q_id, p, q, w), centre, radius,
+                                                         (wall_name, wall_normal, wall_point))
+    mu, force = _friction_and_forces(ct, p, radius, virtual)
+    stress = _stresses(pt, ct, stress, force, centre, volume, p, q, point)
+    # ---- conventions
+    error, warning = stress_sign_problem(stress)
+    if error:
+        raise DatasetError(f"{pt.path}: {error}")
+    if warning:
+        log.warning("%s: %s", pt.path, warning)
+    if force is not None:
+        message = force_sign_problem(force[measured], normal[measured])
+        if message:
+            raise DatasetError(f"{ct.path}: {message}")
+    return dataset_type(
+        particle_id=pid, centre_m=centre, radius_m=radius, volume_m3=volume, stress_pa=stress,
+        contact_p=p, contact_q=q, contact_wall=w, contact_point_m=point, contact_normal=normal,
+        contact_friction=mu, force_n=force, contact_virtual=virtual, wall_name=wall_name,
+        wall_normal=wall_normal, wall_point_m=wall_point, meta=meta,
+    )
+
+
+def _particle_columns(pt: Table) -> tuple[np.ndarray, ...]:
+    """(ids, centres m, radii m, volumes m3, stresses Pa or None: derived from the forces)."""
     if not len(pt.frame):
         raise DatasetError(f"{pt.path}: no particles (the table has no rows)")
     pid = _integers(pt, "id")
@@ -296,9 +325,11 @@ def read_dataset(folder: str | Path, dataset_type: type):
     pt.fail(volume <= 0, lambda r: f"column 'volume': {show(volume[r])} m³; a volume must be > 0")
     stress = (np.column_stack([pt.numbers(c, allow_blank=True) for c in STRESS_COLUMNS])
               if _has(pt, STRESS_COLUMNS) else None)  # None: derived from the forces below
+    return pid, centre, radius, volume, stress
 
-    # ---- walls
-    wt = _read(folder, "walls", counts, required=False)
+
+def _wall_columns(wt: Table | None) -> tuple[tuple[str, ...], np.ndarray, np.ndarray]:
+    """(names, unit normals, points m) of the walls table (none: no walls)."""
     wall_name: tuple[str, ...] = ()
     wall_normal, wall_point = np.zeros((0, 3)), np.zeros((0, 3))
     if wt is not None and len(wt.frame):
@@ -309,11 +340,13 @@ def read_dataset(folder: str | Path, dataset_type: type):
         wall_name = tuple(names)
         wall_normal = _unit_vectors(wt, ("nx", "ny", "nz"), "wall normal")
         wall_point = np.column_stack([wt.numbers(c) for c in "xyz"])
+    return wall_name, wall_normal, wall_point
 
-    # ---- contacts: bodies
-    ct = _read(folder, "contacts", counts)
-    if not len(ct.frame):
-        raise DatasetError(f"{ct.path}: no contacts (the table has no rows); nothing to infer")
+
+def _contact_bodies(folder: Path, ct: Table, pt: Table, pid: np.ndarray,
+                    wall_name: tuple[str, ...]) -> tuple[np.ndarray, ...]:
+    """(p ids, q ids, p rows, q rows or WALL, wall rows or WALL) of the contacts, checked,
+    duplicates included."""
     p_id, q_id = _integers(ct, "p"), _integers(ct, "q")
     ct.label = lambda r: f"contact p={p_id[r]}, q={q_id[r]}"
     p, p_bad = positions_in(pid, p_id)
@@ -343,8 +376,17 @@ def read_dataset(folder: str | Path, dataset_type: type):
     w = np.where(is_wall, w_index, WALL).astype(np.int64)
     dup, earlier = first_duplicates(pair_keys(p, q, is_wall, w))
     ct.fail(dup, lambda r: f"a second contact between the same bodies (first at {ct.place(int(earlier[r]))})")
+    return p_id, q_id, p, q, w
 
-    # ---- contacts: geometry (normals, then points, derived when the file leaves them out)
+
+def _contact_geometry(ct: Table, bodies: tuple[np.ndarray, ...], centre: np.ndarray, radius: np.ndarray,
+                      walls: tuple) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, np.ndarray]:
+    """(normals, points m, virtual flags or None, measured mask) of the contacts (``bodies``:
+    _contact_bodies'; ``walls``: _wall_columns'): read, else derived, and checked (normals
+    into p, particles in front of walls, points near both surfaces)."""
+    p_id, q_id, p, q, w = bodies
+    wall_name, wall_normal, wall_point = walls
+    is_wall = q == WALL
     qq = np.where(is_wall, 0, q)
     if _has(ct, ("nx", "ny", "nz")):
         normal = _unit_vectors(ct, ("nx", "ny", "nz"), "normal")
@@ -379,6 +421,12 @@ def read_dataset(folder: str | Path, dataset_type: type):
         f"contact point (x, y, z) is {gap_q[r]:.3g} radii of p from the plane of wall {wall_name[w[r]]!r}"
         if is_wall[r] else f"contact point (x, y, z) is {gap_q[r]:.3g} radii from the surface of particle "
                            f"q = {q_id[r]}") + f" {rule}")
+    return normal, point, virtual, measured
+
+
+def _friction_and_forces(ct: Table, p: np.ndarray, radius: np.ndarray,
+                         virtual: np.ndarray | None) -> tuple[np.ndarray, np.ndarray | None]:
+    """(friction coefficients, forces N or None: no ground truth), checked."""
     mu = ct.numbers("mu")
     ct.fail(mu < 0, lambda r: f"column 'mu': {show(mu[r])}; a friction coefficient must be in [0, inf)")
     force_cols = [c for c in ("fx", "fy", "fz") if c in ct.frame]
@@ -399,7 +447,12 @@ def read_dataset(folder: str | Path, dataset_type: type):
             ct.fail(virtual & (size > 0), lambda r: f"column 'virtual' is true, but the contact carries a force "
                                                     f"(|f_i| = {size[r]:.3g} N); a virtual contact has a true force "
                                                     "of 0")
+    return mu, force
 
+
+def _stresses(pt: Table, ct: Table, stress: np.ndarray | None, force: np.ndarray | None, centre: np.ndarray,
+              volume: np.ndarray, p: np.ndarray, q: np.ndarray, point: np.ndarray) -> np.ndarray:
+    """The stresses as read, else derived from the forces; bounded in magnitude."""
     if stress is None:
         if force is None:
             raise DatasetError(f"{pt.path}: no stresses ({', '.join(STRESS_COLUMNS)}), and no forces (fx, fy, fz) "
@@ -412,20 +465,4 @@ def read_dataset(folder: str | Path, dataset_type: type):
     big = np.abs(np.nan_to_num(stress)).max(axis=1) > MAX_STRESS_PA
     pt.fail(big, lambda r: f"stress {show(float(np.nanmax(np.abs(stress[r]))))} Pa: more than {MAX_STRESS_PA:g} Pa "
                            "in magnitude (a unit or overflow error?)")
-
-    # ---- conventions
-    error, warning = stress_sign_problem(stress)
-    if error:
-        raise DatasetError(f"{pt.path}: {error}")
-    if warning:
-        log.warning("%s: %s", pt.path, warning)
-    if force is not None:
-        message = force_sign_problem(force[measured], normal[measured])
-        if message:
-            raise DatasetError(f"{ct.path}: {message}")
-    return dataset_type(
-        particle_id=pid, centre_m=centre, radius_m=radius, volume_m3=volume, stress_pa=stress,
-        contact_p=p, contact_q=q, contact_wall=w, contact_point_m=point, contact_normal=normal,
-        contact_friction=mu, force_n=force, contact_virtual=virtual, wall_name=wall_name,
-        wall_normal=wall_normal, wall_point_m=wall_point, meta=meta,
-    )
+    return stress
