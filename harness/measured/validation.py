@@ -180,30 +180,11 @@ def run_validation(out: Path | None = None, replicates: int = 8, refit: bool = F
     table = pd.DataFrame(rows)
     table["case"] = np.arange(len(table))
     if points is not None and fit is not None:  # leave-one-out regression: the fit never saw this case
-        loo = {c: [] for c in ("f_e_reg_loo", "theta_e_reg_loo", "f_e_best_loo", "theta_e_best_loo")}
-        for _, r in table.iterrows():
-            rest = points[(points[key] != r[key]) & points["ok"]]
-            f = fit_from_points(rest, "leave-one-out", on=fit.A_column, loo=False, chosen=fit.chosen or None)
-            loo["f_e_reg_loo"].append(float(f.f_e(r["A"])))
-            loo["theta_e_reg_loo"].append(float(f.theta_e_deg(r["A"])))
-            loo["f_e_best_loo"].append(float(f.best("f_e", r["A"])) if f.has_best else np.nan)
-            loo["theta_e_best_loo"].append(float(f.best("theta_e_deg", r["A"])) if f.has_best else np.nan)
-        for c, v in loo.items():
-            table[c] = v
+        _leave_one_out(table, points, key, fit)
     table = table.sort_values("A").reset_index(drop=True)
     out.mkdir(parents=True, exist_ok=True)
     stem = "validation" if mode == "grid" else f"sweep_{path.name}"
-    table.to_csv(out / f"{stem}.csv", index=False)
-    head = (f"# Measured-data error estimates vs true errors ({mode} mode: "
-            + ("shipped E x P grid, stress noise x 1" if mode == "grid" else
-               f"{path.name}, stress noise scaled to span A") + ")\n\n"
-            f"Regression: {fit.source if fit else 'none'}; Monte-Carlo: {replicates} replicates per case.\n\n")
-    rec = None
-    if mode == "grid":
-        rec = write_recommendations(table, out / RECOMMENDATION.name, f"{out.name}/{stem}.csv")
-    (out / f"{stem}.md").write_text(head + table_markdown(table) + recommendation_markdown(rec))
-    plot_validation(table, fit, out / f"{stem}.png",
-                    "DEM E x P grid, stress noise" if mode == "grid" else f"{path.name}, noise scaled over A")
+    _write_tables(table, fit, out, stem, mode, replicates)
     if mode == "sweep":
         points.to_csv(out / f"{stem}_regression_points.csv", index=False)
     from ..provenance import provenance
@@ -217,6 +198,37 @@ def run_validation(out: Path | None = None, replicates: int = 8, refit: bool = F
     if out.resolve() == OUT.resolve():
         update_doc()
     return table
+
+
+def _leave_one_out(table: pd.DataFrame, points: pd.DataFrame, key: str, fit: RegressionFit) -> None:
+    """Add each case's regression estimates from a fit made without that case's points."""
+    loo = {c: [] for c in ("f_e_reg_loo", "theta_e_reg_loo", "f_e_best_loo", "theta_e_best_loo")}
+    for _, r in table.iterrows():
+        rest = points[(points[key] != r[key]) & points["ok"]]
+        f = fit_from_points(rest, "leave-one-out", on=fit.A_column, loo=False, chosen=fit.chosen or None)
+        loo["f_e_reg_loo"].append(float(f.f_e(r["A"])))
+        loo["theta_e_reg_loo"].append(float(f.theta_e_deg(r["A"])))
+        loo["f_e_best_loo"].append(float(f.best("f_e", r["A"])) if f.has_best else np.nan)
+        loo["theta_e_best_loo"].append(float(f.best("theta_e_deg", r["A"])) if f.has_best else np.nan)
+    for c, v in loo.items():
+        table[c] = v
+
+
+def _write_tables(table: pd.DataFrame, fit: RegressionFit | None, out: Path, stem: str, mode: str,
+                  replicates: int) -> None:
+    """<stem>.csv, <stem>.md (with the recommendations in grid mode) and <stem>.png."""
+    dataset = stem.removeprefix("sweep_")
+    table.to_csv(out / f"{stem}.csv", index=False)
+    head = (f"# Measured-data error estimates vs true errors ({mode} mode: "
+            + ("shipped E x P grid, stress noise x 1" if mode == "grid" else
+               f"{dataset}, stress noise scaled to span A") + ")\n\n"
+            f"Regression: {fit.source if fit else 'none'}; Monte-Carlo: {replicates} replicates per case.\n\n")
+    rec = None
+    if mode == "grid":
+        rec = write_recommendations(table, out / RECOMMENDATION.name, f"{out.name}/{stem}.csv")
+    (out / f"{stem}.md").write_text(head + table_markdown(table) + recommendation_markdown(rec))
+    plot_validation(table, fit, out / f"{stem}.png",
+                    "DEM E x P grid, stress noise" if mode == "grid" else f"{dataset}, noise scaled over A")
 
 
 def worst_lines(t: pd.DataFrame) -> list[str]:
