@@ -142,3 +142,31 @@ def test_the_engine_finds_every_evaluator_in_the_registry():
     assert {"inference", "paper_readings"} <= set(EVALUATORS.names())
     for entry in EVALUATORS.entries():
         assert isinstance(entry.capabilities["table"], str) and callable(entry.capabilities["code"])
+
+
+#: functions allowed over MAX_FUNCTION_LINES, each named: meant only for the solver back-ends
+#: (harness/inference/solvers/*) and the published comparison (harness/report/published.py),
+#: split by their own work (none of theirs is over the limit now); the one entry is a
+#: function of the optimum-verdict work (issue 22) written meanwhile. This list must shrink
+#: to empty.
+LONG_FUNCTIONS_ALLOWED = {
+    ("harness/inference/optimal_set.py", "_clarabel_selection"),
+}
+MAX_FUNCTION_LINES = 80
+
+
+def _long_functions() -> set[tuple[str, str]]:
+    out = set()
+    for path in (REPO / "harness").rglob("*.py"):
+        rel = path.relative_to(REPO).as_posix()
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                if node.end_lineno - node.lineno + 1 > MAX_FUNCTION_LINES:
+                    out.add((rel, node.name))
+    return out
+
+
+def test_no_function_is_longer_than_80_lines():
+    long = _long_functions()
+    assert long - LONG_FUNCTIONS_ALLOWED == set(), "split these by concern"
+    assert LONG_FUNCTIONS_ALLOWED - long == set(), "now short: take them off the allow-list"
