@@ -1,6 +1,9 @@
 import shutil
+from pathlib import Path
 
 import pytest
+
+from .datafiles import small_dataset
 
 
 def pytest_addoption(parser):
@@ -23,3 +26,18 @@ def pytest_collection_modifyitems(config, items):
             item.add_marker(pytest.mark.skip(reason="long DEM run: pass --run-slow"))
         if "liggghts" in item.keywords and no_liggghts:
             item.add_marker(pytest.mark.skip(reason="the liggghts binary is not installed"))
+
+
+@pytest.fixture(scope="session")
+def small_dir(tmp_path_factory) -> Path:
+    """A folder holding the 80-sphere dataset (tests/datafiles.small_dataset) as ``small/``,
+    saved once per test run; copy it before changing it."""
+    root = tmp_path_factory.mktemp("data")
+    small_dataset().save(root / "small")
+    return root
+
+
+@pytest.fixture(scope="session")
+def small_folder(small_dir) -> Path:
+    """The saved 80-sphere dataset folder (shared: copy it before changing it)."""
+    return small_dir / "small"

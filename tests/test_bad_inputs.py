@@ -30,8 +30,7 @@ from harness.sweep import cache as cache_mod
 from harness.sweep.cache import PointCache
 from harness.sweep.spec import load_scenario
 
-from .datafiles import small_dataset
-from .test_scenarios import basic, small_dir  # noqa: F401 -- small_dir: the fixture
+from .test_scenarios import basic
 
 REPO = Path(__file__).resolve().parents[1]
 EXAMPLE = REPO / "examples" / "measured_example"
@@ -288,12 +287,6 @@ def test_measured_toml_keys(tmp_path, old, new, expected):
 
 
 # ---- dataset tables ---------------------------------------------------------------------------
-
-@pytest.fixture(scope="module")
-def small_folder(tmp_path_factory) -> Path:
-    """The 80-sphere dataset with every column written out."""
-    return small_dataset().save(tmp_path_factory.mktemp("ds") / "small")
-
 
 #: what a bad cell of each numeric column gives: a NaN stress is a missing stress (documented)
 NUMERIC = [(t, c.name) for t, cols in SCHEMA.items() for c in cols if c.dtype in ("float64", "int64")]

@@ -13,7 +13,6 @@ import pytest
 from harness import registry
 from harness.cli.main import main
 
-from .datafiles import small_dataset
 
 REPO = Path(__file__).resolve().parents[1]
 PLUGIN = REPO / "examples" / "plugin_method" / "harness_plugin_example" / "methods.py"
@@ -22,10 +21,9 @@ LSQ_LABEL = "methods.py:unconstrained_lsq"  # a file method is labelled without 
 
 
 @pytest.fixture(scope="module")
-def suite(tmp_path_factory) -> Path:
+def suite(tmp_path_factory, small_folder) -> Path:
     root = tmp_path_factory.mktemp("bench")
-    ds = small_dataset()
-    folder = ds.save(root / "small")
+    folder = small_folder
     path = root / "tiny.toml"
     path.write_text(textwrap.dedent(f"""
         title = "tiny"

@@ -20,7 +20,6 @@ from harness.sweep.evaluate import PointResult
 from harness.sweep.overrides import apply_overrides, parse_assignment
 from harness.sweep.spec import load_scenario
 
-from .datafiles import small_dataset
 
 
 def shifted(point) -> PointResult:
@@ -53,13 +52,11 @@ x = [1.0, 2.0]
 
 
 @pytest.fixture(scope="module")
-def setup(tmp_path_factory):
+def setup(tmp_path_factory, small_folder):
     tmp_path = tmp_path_factory.mktemp("compare")
-    ds = small_dataset()
-    ds.save(tmp_path / "small")
     scen = tmp_path / "scenarios"
     scen.mkdir()
-    (scen / "shifted.toml").write_text(textwrap.dedent(SCENARIO.format(dataset=tmp_path / "small")))
+    (scen / "shifted.toml").write_text(textwrap.dedent(SCENARIO.format(dataset=small_folder)))
     opts = ["--scenarios-dir", str(scen), "--executor", "serial", "-j", "1", "--no-progress",
             "--cache-dir", str(tmp_path / "cache")]
     assert main(["run", "shifted", "--results-dir", str(tmp_path / "base"), *opts]) == 0

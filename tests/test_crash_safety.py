@@ -22,18 +22,9 @@ import pytest
 from harness.files import KeyLock, atomic_folder, atomic_write_text
 from harness.data.dataset import Dataset, DatasetError
 
-from .datafiles import small_dataset
 from .test_scenarios import basic
 
 REPO = Path(__file__).resolve().parents[1]
-
-
-@pytest.fixture(scope="module")
-def small_dir(tmp_path_factory):
-    ds = small_dataset()
-    root = tmp_path_factory.mktemp("data")
-    ds.save(root / "small")
-    return root
 
 
 # ---- the building blocks -------------------------------------------------------------------

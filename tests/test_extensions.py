@@ -17,7 +17,7 @@ from harness.sweep.cache import PointCache
 from harness.report.regenerate import run_scenarios
 from harness.sweep.spec import ScenarioError, load_scenario
 
-from .datafiles import SMALL_CONFIG, SMALL_STAGE, SMALL_WALL_POSITIONS, small_dataset
+from .datafiles import SMALL_CONFIG, SMALL_STAGE, SMALL_WALL_POSITIONS
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -46,23 +46,17 @@ def max_force_error(ev):
 '''
 
 
-@pytest.fixture(scope="module")
-def small(tmp_path_factory) -> Path:
-    ds = small_dataset()
-    return ds.save(tmp_path_factory.mktemp("ext") / "small")
-
-
 def scenario(folder: Path, name: str, body: str) -> Path:
     path = folder / f"{name}.toml"
     path.write_text(textwrap.dedent(body))
     return path
 
 
-def test_outside_step_and_metric_run_and_other_points_stay_cached(tmp_path, small):
+def test_outside_step_and_metric_run_and_other_points_stay_cached(tmp_path, small_folder):
     cache = PointCache(tmp_path / "cache")
     unrelated = load_scenario(scenario(tmp_path, "unrelated", f"""
         title = "unrelated"
-        dataset = "{small}"
+        dataset = "{small_folder}"
         seed = 1
         replicates = 2
         [[chain]]
@@ -74,7 +68,7 @@ def test_outside_step_and_metric_run_and_other_points_stay_cached(tmp_path, smal
     (tmp_path / "my_errors.py").write_text(PLUGIN)
     new = load_scenario(scenario(tmp_path, "wallbias", f"""
         title = "wall bias"
-        dataset = "{small}"
+        dataset = "{small_folder}"
         plugins = ["my_errors.py"]
         [[chain]]
         step = "wall_stress_bias_test"
@@ -100,14 +94,14 @@ def test_outside_step_and_metric_run_and_other_points_stay_cached(tmp_path, smal
     assert rec.outcome["metrics"]["f_e"] == first.summary.records[0].outcome["metrics"]["f_e"]
 
 
-def test_a_step_named_by_file_and_function(tmp_path, small):
+def test_a_step_named_by_file_and_function(tmp_path, small_folder):
     (tmp_path / "steps.py").write_text(textwrap.dedent('''
         def halve(ds, *, rng, frac=0.5):
             return ds.replace(stress_pa=ds.stress_pa * frac)
         '''))
     s = load_scenario(scenario(tmp_path, "spec", f"""
         title = "spec"
-        dataset = "{small}"
+        dataset = "{small_folder}"
         [[chain]]
         step = "{tmp_path / 'steps.py'}:halve"
         """))
@@ -128,10 +122,10 @@ def test_contracts_are_checked_when_a_piece_registers():
         PERTURBATIONS.register("stress_noise", lambda ds, *, rng: ds)
 
 
-def test_a_plugin_that_does_not_import_is_named(tmp_path, small):
+def test_a_plugin_that_does_not_import_is_named(tmp_path, small_folder):
     path = scenario(tmp_path, "broken", f"""
         title = "broken"
-        dataset = "{small}"
+        dataset = "{small_folder}"
         plugins = ["no_such_module_for_harness"]
         """)
     with pytest.raises(ScenarioError, match="plugins: cannot import 'no_such_module_for_harness'"):
@@ -154,8 +148,8 @@ def test_a_plugin_that_does_not_import_is_named(tmp_path, small):
      'dataset = "x"\n[[expect]]\nmetric = "f_e"\ntrend = "up"',
      "trend 'up'; choose from increasing"),
 ])
-def test_scenario_mistakes_are_named_before_any_point_runs(tmp_path, small, body, message):
-    path = scenario(tmp_path, "bad", f'title = "bad"\ndataset = "{small}"\n' + body + "\n")
+def test_scenario_mistakes_are_named_before_any_point_runs(tmp_path, small_folder, body, message):
+    path = scenario(tmp_path, "bad", f'title = "bad"\ndataset = "{small_folder}"\n' + body + "\n")
     with pytest.raises(ScenarioError, match=message) as err:
         load_scenario(path)
     assert str(path) in str(err.value)

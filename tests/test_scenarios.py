@@ -22,18 +22,9 @@ from harness.report.readme import write_report
 from harness.errors import UserError
 from harness.sweep.spec import ScenarioError, expand, load_scenario
 
-from .datafiles import small_dataset
 
 REPO = Path(__file__).resolve().parents[1]
 FAKE = "tests.scenario_helpers:fake"
-
-
-@pytest.fixture(scope="module")
-def small_dir(tmp_path_factory):
-    ds = small_dataset()
-    root = tmp_path_factory.mktemp("data")
-    ds.save(root / "small")
-    return root
 
 
 def write_scenario(folder: Path, name: str, body: str) -> Path:

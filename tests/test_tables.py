@@ -167,14 +167,8 @@ def test_paper_layout_puts_the_published_value_beside_ours(table07):
 # ---- the readings evaluator of the Table IX study ----------------------------------------
 
 @pytest.fixture(scope="module")
-def small(tmp_path_factory):
-
-    from .datafiles import small_dataset
-
-    ds = small_dataset()
-    root = tmp_path_factory.mktemp("data")
-    ds.save(root / "small")
-    return str(root / "small")
+def small(small_folder) -> str:
+    return str(small_folder)
 
 
 def _reading_point(small: str, reading: str, n_c: float = 0.05):

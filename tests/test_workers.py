@@ -15,7 +15,7 @@ import pytest
 from harness.workers import execute
 
 from .test_crash_safety import _run_cmd
-from .test_scenarios import basic, small_dir  # noqa: F401 -- small_dir: the fixture
+from .test_scenarios import basic
 
 REPO = Path(__file__).resolve().parents[1]
 
