@@ -144,14 +144,8 @@ def test_the_engine_finds_every_evaluator_in_the_registry():
         assert isinstance(entry.capabilities["table"], str) and callable(entry.capabilities["code"])
 
 
-#: functions allowed over MAX_FUNCTION_LINES, each named: meant only for the solver back-ends
-#: (harness/inference/solvers/*) and the published comparison (harness/report/published.py),
-#: split by their own work (none of theirs is over the limit now); the one entry is a
-#: function of the optimum-verdict work (issue 22) written meanwhile. This list must shrink
-#: to empty.
-LONG_FUNCTIONS_ALLOWED = {
-    ("harness/inference/optimal_set.py", "_clarabel_selection"),
-}
+#: functions allowed over MAX_FUNCTION_LINES, each named (none now: keep it empty)
+LONG_FUNCTIONS_ALLOWED: set[tuple[str, str]] = set()
 MAX_FUNCTION_LINES = 80
 
 

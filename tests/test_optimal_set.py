@@ -103,3 +103,16 @@ def test_selection_is_a_checked_setting():
     with pytest.raises(Exception, match="selection = 'closest'"):
         InferenceSettings(selection="closest")
     assert InferenceSettings().selection == osx.DEFAULT_SELECTION == "least_norm"
+
+
+@pytest.mark.parametrize("form", [{"norm": 1}, {"objective": "squared"}, {"method": 1}, {"cone": "pyramid"}])
+def test_every_eq12_form_has_a_least_norm_selection(exact, form):
+    """The selection is on the optimal set of the form solved: its objective is the optimum's."""
+    ds = drop_stresses(exact, n_p=0.9, rng=np.random.default_rng(1))
+    res = infer(ds, InferenceSettings(solver="clarabel", **form), truth=exact, require_optimal=False)
+    os_ = res.optimal_set
+    assert res.solution.ok and os_.identified_by == "second_stage" and os_.selection_forces_n is not None
+    p = res.problem
+    chosen = p.objective_value(p.unknowns(os_.selection_forces_n))
+    assert chosen <= res.solution.objective + osx.margin(p, res.solution.objective, 1e-8)
+    assert np.linalg.norm(os_.selection_forces_n) <= np.linalg.norm(res.solution.forces_n) * (1 + 1e-6)

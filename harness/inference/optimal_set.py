@@ -180,6 +180,92 @@ def least_norm_selection(problem: Problem, optimum: float, tol: float,
     return _clarabel_selection(problem, bound=bound)
 
 
+class _Rows:
+    """Rows of h - G z in a product of cones over z = (x, auxiliary variables), block by block."""
+
+    def __init__(self, n_z: int):
+        self.n_z, self.G, self.h, self.cones = n_z, [], [], []
+
+    def add(self, G: sp.spmatrix, h: np.ndarray, cones: list) -> None:
+        if G.shape[0]:
+            self.G.append(sp.csr_matrix(G))
+            self.h.append(np.asarray(h, float))
+            self.cones.extend(cones)
+
+    def at(self, M: sp.spmatrix, col: int = 0) -> sp.csr_matrix:
+        """M placed at column ``col`` of a block of width n_z."""
+        M = sp.coo_matrix(M)
+        return sp.csr_matrix((M.data, (M.row, M.col + col)), shape=(M.shape[0], self.n_z))
+
+    def unit(self, j: int) -> sp.csr_matrix:
+        return sp.csr_matrix(([1.0], ([0], [j])), shape=(1, self.n_z))
+
+
+def _feasible_set(rows: _Rows, problem: Problem) -> None:
+    """f_n >= 0 and the friction cones (or pyramids); A_eq x = 0 for method 1."""
+    import clarabel
+
+    if problem.cone == "soc":
+        C, frictionless = soc_rows(problem)
+        S = normal_rows(problem)[frictionless]
+        rows.add(rows.at(-S), np.zeros(S.shape[0]), [clarabel.NonnegativeConeT(S.shape[0])])
+        rows.add(rows.at(-C), np.zeros(C.shape[0]), [clarabel.SecondOrderConeT(3)] * (C.shape[0] // 3))
+    else:
+        G = sp.vstack([-normal_rows(problem), pyramid_rows(problem)])
+        rows.add(rows.at(G), np.zeros(G.shape[0]), [clarabel.NonnegativeConeT(G.shape[0])])
+    if problem.method == 1:
+        rows.add(rows.at(problem.A_eq), np.zeros(problem.A_eq.shape[0]), [clarabel.ZeroConeT(problem.A_eq.shape[0])])
+
+
+def _n_auxiliary(problem: Problem) -> int:
+    """Auxiliary variables of the objective: elementwise bounds t >= |r| (j = 1), one norm
+    bound per term (j = 2), none for the squared objective."""
+    eq_term = problem.method != 1
+    if problem.norm == 1:
+        return (problem.A_eq.shape[0] if eq_term else 0) + problem.A_st.shape[0]
+    return 0 if problem.objective == "squared" else (2 if eq_term else 1)
+
+
+def _objective(rows: _Rows, problem: Problem, bound: float | None) -> tuple[sp.csr_matrix, np.ndarray]:
+    """Rows for the objective's auxiliary variables and (P, q) of the objective itself, or,
+    with ``bound`` (scaled units), the objective bounded instead and (0, 0)."""
+    import clarabel
+
+    n, n_z = problem.n_unknowns, rows.n_z
+    A1, A2, b = problem.A_eq, problem.A_st, problem.b
+    m1, m2 = A1.shape[0], A2.shape[0]
+    lam = 0.0 if problem.lam is None else problem.lam
+    eq_term = problem.method != 1
+    cost, P = np.zeros(n_z), sp.csr_matrix((n_z, n_z))
+    if problem.norm == 1:
+        k = n
+        for A, rhs, w in ((A1, np.zeros(m1), lam), (A2, b, 1.0))[0 if eq_term else 1:]:
+            T = rows.at(sp.identity(A.shape[0]), k)
+            rows.add(sp.vstack([rows.at(A) - T, -rows.at(A) - T]), np.concatenate([rhs, -rhs]),
+                     [clarabel.NonnegativeConeT(2 * A.shape[0])])
+            cost[k:k + A.shape[0]] = w
+            k += A.shape[0]
+    elif problem.objective == "squared":
+        M = sp.vstack([np.sqrt(lam) * A1, A2]) if eq_term else A2
+        d = np.concatenate([np.zeros(m1), b]) if eq_term else b
+        if bound is not None:
+            rows.add(sp.vstack([sp.csr_matrix((1, n_z)), -rows.at(M)]), np.concatenate([[np.sqrt(bound)], -d]),
+                     [clarabel.SecondOrderConeT(M.shape[0] + 1)])
+            return sp.csr_matrix((n_z, n_z)), np.zeros(n_z)
+        return sp.csr_matrix(2.0 * (M.T @ M)), -2.0 * (M.T @ d)  # no auxiliary variables
+    else:
+        if eq_term:
+            rows.add(sp.vstack([-rows.unit(n), -rows.at(A1)]), np.zeros(m1 + 1), [clarabel.SecondOrderConeT(m1 + 1)])
+        v = n + 1 if eq_term else n
+        rows.add(sp.vstack([-rows.unit(v), -rows.at(A2)]), np.concatenate([[0.0], -b]),
+                 [clarabel.SecondOrderConeT(m2 + 1)])
+        cost[n], cost[v] = (lam, 1.0) if eq_term else (1.0, 1.0)
+    if bound is not None:
+        rows.add(sp.csr_matrix(cost), np.array([bound]), [clarabel.NonnegativeConeT(1)])
+        return sp.csr_matrix((n_z, n_z)), np.zeros(n_z)
+    return P, cost
+
+
 def _clarabel_selection(problem: Problem, *, regularisation: float | None = None, bound: float | None = None,
                         slice_through: np.ndarray | None = None) -> np.ndarray | None:
     """Over the feasible set: min objective + regularisation |x|^2 / n_c (``regularisation``),
@@ -187,95 +273,32 @@ def _clarabel_selection(problem: Problem, *, regularisation: float | None = None
     to A_eq x = A_eq x0 and A_st x = A_st x0 (``slice_through`` = x0); scaled unknowns."""
     import clarabel
 
+    n = problem.n_unknowns
+    if slice_through is not None:
+        rows = _Rows(n)
+        _feasible_set(rows, problem)
+        A = sp.vstack([problem.A_eq, problem.A_st])
+        rows.add(A, A @ slice_through, [clarabel.ZeroConeT(A.shape[0])])
+        return _solve(rows, sp.identity(n, format="csc"), np.zeros(n), n)
+    n_aux = _n_auxiliary(problem)
+    rows = _Rows(n + n_aux)
+    _feasible_set(rows, problem)
     scale = problem.force_scale_n * problem.length_scale_m
     scale = scale**2 if problem.objective == "squared" else scale
-    n = problem.n_unknowns
-    A1, A2, b = problem.A_eq, problem.A_st, problem.b
-    m1, m2 = A1.shape[0], A2.shape[0]
-    lam = 0.0 if problem.lam is None else problem.lam
-    eq_term = problem.method != 1
-    if slice_through is not None:
-        n_aux = 0
-    elif problem.norm == 1:
-        n_aux = (m1 if eq_term else 0) + m2  # t >= |residual|, elementwise
-    elif problem.objective == "squared":
-        n_aux = 0
-    else:
-        n_aux = 2 if eq_term else 1
-    n_z = n + n_aux
-    G_rows, h_rows, cones = [], [], []
-
-    def add(G: sp.spmatrix, h: np.ndarray, cone: list) -> None:
-        if G.shape[0]:
-            G_rows.append(sp.csr_matrix(G))
-            h_rows.append(np.asarray(h, float))
-            cones.extend(cone)
-
-    def at(M: sp.spmatrix, col: int = 0) -> sp.csr_matrix:
-        M = sp.coo_matrix(M)
-        return sp.csr_matrix((M.data, (M.row, M.col + col)), shape=(M.shape[0], n_z))
-
-    def e(j: int) -> sp.csr_matrix:
-        return sp.csr_matrix(([1.0], ([0], [j])), shape=(1, n_z))
-
-    if problem.cone == "soc":
-        C, frictionless = soc_rows(problem)
-        S = normal_rows(problem)[frictionless]
-        add(at(-S), np.zeros(S.shape[0]), [clarabel.NonnegativeConeT(S.shape[0])])
-        add(at(-C), np.zeros(C.shape[0]), [clarabel.SecondOrderConeT(3)] * (C.shape[0] // 3))
-    else:
-        G = sp.vstack([-normal_rows(problem), pyramid_rows(problem)])
-        add(at(G), np.zeros(G.shape[0]), [clarabel.NonnegativeConeT(G.shape[0])])
-    if slice_through is not None:
-        A = sp.vstack([A1, A2])
-        return _solve(sp.vstack(G_rows + [sp.csr_matrix(A)], format="csc"),
-                      np.concatenate(h_rows + [A @ slice_through]), [*cones, clarabel.ZeroConeT(A.shape[0])],
-                      sp.identity(n, format="csc"), np.zeros(n), n)
-    if not eq_term:
-        add(at(A1), np.zeros(m1), [clarabel.ZeroConeT(m1)])
-    cost = np.zeros(n_z)  # the objective, linear in the auxiliary variables
-    P = sp.csr_matrix((n_z, n_z))
-    if problem.norm == 1:
-        k = n
-        for A, rhs, w in ((A1, np.zeros(m1), lam), (A2, b, 1.0))[0 if eq_term else 1:]:
-            m = A.shape[0]
-            T = at(sp.identity(m), k)
-            add(sp.vstack([at(A) - T, -at(A) - T]), np.concatenate([rhs, -rhs]), [clarabel.NonnegativeConeT(2 * m)])
-            cost[k:k + m] = w
-            k += m
-    elif problem.objective == "squared":
-        M = sp.vstack([np.sqrt(lam) * A1, A2]) if eq_term else A2
-        d = np.concatenate([np.zeros(m1), b]) if eq_term else b
-        if bound is not None:
-            add(sp.vstack([sp.csr_matrix((1, n_z)), -at(M)]), np.concatenate([[np.sqrt(bound / scale)], -d]),
-                [clarabel.SecondOrderConeT(M.shape[0] + 1)])
-        else:
-            P = sp.csr_matrix(2.0 * (M.T @ M))  # n_z = n: no auxiliary variables
-            cost[:n] = -2.0 * (M.T @ d)
-    else:
-        if eq_term:
-            add(sp.vstack([-e(n), -at(A1)]), np.zeros(m1 + 1), [clarabel.SecondOrderConeT(m1 + 1)])
-        v = n + 1 if eq_term else n
-        add(sp.vstack([-e(v), -at(A2)]), np.concatenate([[0.0], -b]), [clarabel.SecondOrderConeT(m2 + 1)])
-        cost[n], cost[v] = (lam, 1.0) if eq_term else (1.0, 1.0)
-    if bound is not None:
-        if problem.norm == 1 or problem.objective != "squared":
-            add(sp.csr_matrix(cost), np.array([bound / scale]), [clarabel.NonnegativeConeT(1)])
-        P, q = sp.diags(np.r_[np.ones(n), np.zeros(n_aux)]), np.zeros(n_z)
-    else:
-        P = P + sp.diags(np.r_[np.full(n, 2.0 * regularisation / max(problem.n_contacts, 1)), np.zeros(n_aux)])
-        q = cost
-    return _solve(sp.vstack(G_rows, format="csc"), np.concatenate(h_rows), cones, P, q, n)
+    P, q = _objective(rows, problem, None if bound is None else bound / scale)
+    weight = np.ones(n) if bound is not None else np.full(n, 2.0 * regularisation / max(problem.n_contacts, 1))
+    return _solve(rows, P + sp.diags(np.r_[weight, np.zeros(n_aux)]), q, n)
 
 
-def _solve(G: sp.spmatrix, h: np.ndarray, cones: list, P: sp.spmatrix, q: np.ndarray, n: int) -> np.ndarray | None:
-    """Clarabel on min 1/2 z'Pz + q'z subject to h - G z in ``cones``: the first n entries of z."""
+def _solve(rows: _Rows, P: sp.spmatrix, q: np.ndarray, n: int) -> np.ndarray | None:
+    """Clarabel on min 1/2 z'Pz + q'z subject to ``rows``: the first n entries of z."""
     import clarabel
 
     settings = clarabel.DefaultSettings()
     settings.verbose = False
     settings.tol_gap_abs = settings.tol_gap_rel = settings.tol_feas = SELECTION_TOL
-    result = clarabel.DefaultSolver(sp.triu(P, format="csc"), q, sp.csc_matrix(G), h, cones, settings).solve()
+    G, h = sp.vstack(rows.G, format="csc"), np.concatenate(rows.h)
+    result = clarabel.DefaultSolver(sp.triu(P, format="csc"), q, G, h, rows.cones, settings).solve()
     if str(result.status) not in ("Solved", "AlmostSolved"):
         log.info("least-norm selection: %s", result.status)
         return None
