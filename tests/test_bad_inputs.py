@@ -458,3 +458,25 @@ def test_bench_exits_3_per_method_with_a_failed_point(tmp_path, small_dir, cli):
                     "--no-cache", "--no-progress", "--executor", "serial")
     assert code == 3 and "bench: broken.py:broken: 2 of 2 point(s) failed or not optimal" in err, err
     assert "bench: method3:" not in err  # the reference ran well
+
+
+def test_a_cell_whose_solves_fail_but_whose_answer_is_known_is_not_incomplete(tmp_path, small_dir, cli):  # noqa: F811
+    """Exact stresses, a solver stopped after 2 iterations: no point is optimal, but the true
+    forces attain a pinned optimum, so the method's answer is known (exit 0, listed); with
+    stress noise the answer is unknown and the run is incomplete (exit 3)."""
+    common = ("--results-dir", str(tmp_path / "results"), "--cache-dir", str(tmp_path / "cache"), "--no-progress",
+              "--executor", "serial")
+    for name, scale, expected in (("exact", 0.0, 0), ("noisy", 1.0, 3)):
+        path = tmp_path / f"{name}.toml"
+        path.write_text(f'title = "{name}"\ndataset = "{small_dir / "small"}"\nreplicates = 1\n'
+                        f'[inference]\nmax_iter = 2\nsolver = "clarabel"\n'
+                        f'[[chain]]\nstep = "stress_noise"\nscale = {scale}\n')
+        code, err = cli("run", str(path), *common)
+        assert code == expected, err
+        agg = pd.read_csv(tmp_path / "results" / name / "aggregate.csv")
+        assert agg["n_optimal"].iloc[0] == 0
+        if expected == 0:
+            assert "whose exact answer is known" in err and agg["exact_f_e"].iloc[0] == 0.0
+        else:
+            assert "without an optimal point (no mean)" in err
+            assert not np.isfinite(agg.get("exact_f_e", pd.Series([np.nan]))).any()

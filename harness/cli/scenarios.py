@@ -164,6 +164,10 @@ def execute_run(scenarios: list[Scenario], results_dir: Path, args, *, cache_fol
     for name, cells in empty.items():
         print(f"{name}: {len(cells)} cell(s) without an optimal point (no mean): {'; '.join(cells[:5])}"
               + (" ..." if len(cells) > 5 else ""), file=sys.stderr)
+    for name, cells in regen.cells_without_optimal(known_answer=True).items():
+        print(f"{name}: {len(cells)} cell(s) without an optimal point whose exact answer is known (the true "
+              f"forces attain a pinned optimum; aggregate exact_f_e): {'; '.join(cells[:3])}"
+              + (" ..." if len(cells) > 3 else ""), file=sys.stderr)
     if not regen.written:
         why = "; ".join(f"{k}: {v}" for k, v in regen.skipped.items()) or "no points"
         raise UserError(f"no scenario produced results ({why})")

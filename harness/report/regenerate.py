@@ -6,6 +6,7 @@ import datetime
 import importlib
 import json
 import logging
+import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -33,17 +34,22 @@ class Regeneration:
     missing_cells: dict[str, dict[str, str]] = field(default_factory=dict)
     wall_s: float = 0.0
 
-    def cells_without_optimal(self) -> dict[str, list[str]]:
+    def cells_without_optimal(self, *, known_answer: bool = False) -> dict[str, list[str]]:
         """scenario -> the cells (their labels) none of whose points is optimal (failed or not
-        optimal): their means are empty (aggregate n = 0)."""
-        cells: dict[tuple[str, str], bool] = {}
+        optimal): their means are empty (aggregate n = 0). ``known_answer`` False: only those
+        where some point's exact answer is unknown too; True: only those where every point
+        has one (certified and pinned: the method's answer is known without a solve, the
+        solver's failure is a finding, not a missing result)."""
+        cells: dict[tuple[str, str], tuple[bool, bool]] = {}
         for rec in self.summary.records if self.summary else []:
             cell = (rec.point.scenario, ", ".join(f"{k}={v}" for k, v in rec.point.labels.items()))
             good = rec.ok and rec.outcome.get("status") in OPTIMAL
-            cells[cell] = cells.get(cell, False) or good
+            exact = rec.ok and math.isfinite(float(rec.outcome.get("metrics", {}).get("exact_f_e", math.nan)))
+            any_good, all_exact = cells.get(cell, (False, True))
+            cells[cell] = (any_good or good, all_exact and exact)
         out: dict[str, list[str]] = {}
-        for (name, labels), good in cells.items():
-            if not good:
+        for (name, labels), (good, exact) in cells.items():
+            if not good and exact == known_answer:
                 out.setdefault(name, []).append(labels or "(the only cell)")
         return out
 
