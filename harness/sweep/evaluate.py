@@ -11,14 +11,11 @@ from __future__ import annotations
 
 import time
 import traceback
-from collections.abc import Callable
 from typing import Any
 
 from ..registry import EVALUATORS, Entry
-from .point_result import PointResult, encode_array
+from .point_result import PointResult, encode_array  # noqa: F401 -- PointResult: re-exported for evaluators
 from .model import Point
-
-Evaluator = Callable[[Point], PointResult]
 
 
 def get_evaluator(name: str) -> Entry:
