@@ -164,13 +164,12 @@ def aggregate_frame(tidy: pd.DataFrame, scenario: Scenario) -> pd.DataFrame:
     if metrics and averaged.any():
         agg = g[metrics].agg(["mean", "std", "count"])
         agg.columns = [f"{m}_{_STAT_SUFFIX[s]}" for m, s in agg.columns]
-        agg.insert(0, "n_replicates", g.size())
-        agg = cells.join(agg, how="left")
+        agg = cells.join(pd.concat([g.size().rename("n_replicates"), agg], axis=1), how="left")
     else:  # no point to average: the cells keep their counts and reasons
         agg = cells.assign(n_replicates=0)
     counts = ["n_replicates", *(f"{m}_n" for m in metrics if f"{m}_n" in agg.columns)]
     agg[counts] = agg[counts].fillna(0).astype(int)
-    agg = agg.reset_index()
+    agg = agg.copy().reset_index()  # one block again: the column-wise assignments fragment it
     extra = [c for c in DATASET_COLUMNS[1:] if c in tidy.columns and c not in groups]
     first = g_all[extra].first().reset_index(drop=True)
     lead = list(CELL_COLUMNS)
