@@ -73,7 +73,9 @@ def test_exact_stresses_do_not_pin_an_underdetermined_packing():
     ds = ds.replace(stress_pa=stresses_from_forces(ds, ds.force_n))
     pb = build_problem(ds)
     assert pb.n_unknowns > pb.n_equations
-    result = infer(ds, InferenceSettings(objective="squared"))
+    # the solver's own point (examine=False: the least-norm second stage takes ~50 s at this size;
+    # tests/test_optimal_set.py tests the examination on the 80-sphere packing)
+    result = infer(ds, InferenceSettings(objective="squared"), examine=False)
     assert result.solution.status == "optimal"
     # both residuals within the solver's tolerance of |b|, yet forces 4 % away from f_GT
     scale = pb.force_scale_n * pb.length_scale_m * np.linalg.norm(pb.b)
@@ -85,9 +87,10 @@ def test_exact_stresses_do_not_pin_an_underdetermined_packing():
 def test_cli_warns_when_the_forces_are_not_pinned(capsys):
     from harness.cli.main import main
 
-    main(["infer", "triaxial_E1GPa_P50MPa", "--json", "--tol", "1e-7"])
+    main(["infer", "triaxial_E1GPa_P50MPa", "--json", "--tol", "1e-7", "--no-examine"])
     captured = capsys.readouterr()
-    assert json.loads(captured.out)["underdetermined"] is True
+    report = json.loads(captured.out)
+    assert report["underdetermined"] is True and "identified" not in report  # --no-examine: not examined
     assert "7609 unknowns > 7092 equations" in captured.err
 
 

@@ -41,6 +41,10 @@ def register(subparsers) -> None:
                    help="add Gaussian stress noise (std E*1e-4 diag, E*5e-5 off-diag) x SCALE")
     p.add_argument("--seed", type=whole(0), default=0, help="seed of the noise generator")
     p.add_argument("--json", action="store_true", help="print the report as JSON")
+    p.add_argument("--no-examine", action="store_true",
+                   help="skip the examination of the optimum (whether it pins the forces, whether the true forces "
+                        "attain it: docs/method.md 7a), whose least-norm second stage can take a minute on a packing "
+                        "with more unknowns than equations; the solver's own point is reported")
     p.add_argument("--out", type=Path, help="write the inferred forces to this CSV file (contact, p, q, wall, fx, fy, fz in N)")
     p.add_argument("--export", type=Path, metavar="DIR",
                    help="write the force network for ParaView (particles.vtu, contacts.vtu) and OVITO "
@@ -91,7 +95,7 @@ def run(args: argparse.Namespace) -> int:
     settings = InferenceSettings(method=args.method, norm=args.norm, lam=args.lam,
                                  objective=args.objective, cone=args.cone, facets=args.facets,
                                  solver=args.solver, tol=args.tol)
-    result = infer(ds, settings, require_optimal=False)
+    result = infer(ds, settings, require_optimal=False, examine=not args.no_examine)
     if result.solution.status == "optimal" and (sign := vanishing_forces_problem(ds.stress_pa, result.stress_pa)):
         raise SignConventionError(f"{args.dataset}: {sign}")
     summary = result.summary()
