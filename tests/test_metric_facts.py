@@ -15,7 +15,6 @@ from harness.registry import DIRECTIONS, METRICS, RegistrationError
 from harness.report.compare import direction
 from harness.report.outputs import percent
 
-from .datafiles import small_dataset
 
 #: bench --baseline: "WORSE  method3(tol=0.001) / exact / f_e: 1.2e-10 -> 1.8e-05 (...)"
 BENCH_MOVE = re.compile(r"^(WORSE|better|changed)\s+\S+ / (\S+) / (\S+): (\S+) -> (\S+) ", re.M)
@@ -62,10 +61,10 @@ def _bench(root, suite, out, *args):
                  str(root / "cache"), "--out", str(root / out), *args])
 
 
-def test_bench_and_compare_judge_a_looser_tolerance_alike(tmp_path, capsys):
+def test_bench_and_compare_judge_a_looser_tolerance_alike(tmp_path, capsys, small_folder):
     """tol = 1e-3 lifts the exact cell off its exact level (under the floor) and stops the noisy solve
     short of the cone apex (fewer zeroed contacts: changed, not better); both tools say so."""
-    folder = small_dataset().save(tmp_path / "small")
+    folder = small_folder
     suite = tmp_path / "suite.toml"
     suite.write_text(textwrap.dedent(f"""
         title = "facts"
@@ -124,8 +123,8 @@ def test_bench_and_compare_judge_a_looser_tolerance_alike(tmp_path, capsys):
     assert len(shared) >= 2 and all(bench[k][0].lower() == compare[k][0] for k in shared), (bench, compare)
 
 
-def test_infer_prints_theta_e(tmp_path, capsys):
-    folder = small_dataset().save(tmp_path / "small")
+def test_infer_prints_theta_e(capsys, small_folder):
+    folder = small_folder
     assert main(["infer", str(folder), "--stress-noise", "1"]) == 0
     out = capsys.readouterr().out
     theta = re.search(r"^theta_e_deg: (\S+)$", out, re.M)
