@@ -141,19 +141,3 @@ def test_figures_do_not_import_the_scenario_outputs():
         for node in ast.walk(ast.parse(path.read_text())):
             if isinstance(node, ast.ImportFrom):
                 assert "scenarios.outputs" not in (node.module or ""), path
-
-
-def test_regenerate_names_the_result_folders_it_leaves(tmp_path):
-    """Each folder harness regenerate does not make is named with the command that does and
-    the git commit its files record."""
-    from harness.cli.regenerate import LEFT_OUT, left_out_lines
-    from harness.paths import DEFAULT_RESULTS
-
-    assert all((DEFAULT_RESULTS / folder).is_dir() for folder, _, _ in LEFT_OUT)
-    folder, command, record = LEFT_OUT[0]
-    (tmp_path / folder).mkdir()
-    (tmp_path / folder / record).write_text('{"git_commit": "0123456789abcdef0123+dirty"}')
-    lines = left_out_lines(tmp_path)
-    assert len(lines) == len(LEFT_OUT)
-    assert f"results/{folder}/" in lines[0] and "0123456789ab" in lines[0] and command in lines[0]
-    assert all("no recorded commit" in line for line in lines[1:])

@@ -1,6 +1,7 @@
 """The protocol study's bookkeeping and write-up (no LIGGGHTS: the baseline is the shipped datasets)."""
 
 import pandas as pd
+import pytest
 
 from harness.cli.dataset import SHIPPED
 from harness.analysis.dem_protocols import PROTOCOLS, collect, configs, protocol, run_study, shipped_baseline, write_report
@@ -34,3 +35,31 @@ def test_shipped_baseline_is_the_default_config():
 
     default = DemConfig(pressures_pa=run["config"]["pressures_pa"]).to_dict()
     assert {k: v for k, v in run["config"].items() if k in default} == {k: default[k] for k in run["config"]}
+
+
+@pytest.mark.liggghts
+def test_a_cached_run_measured_by_other_code_is_measured_again_from_its_dumps(tmp_path):
+    """The study's cache keeps LIGGGHTS runs; what the harness measured on them carries the code
+    hash of results/dem_protocols, and a run measured at another hash is measured again."""
+    import json
+    import shutil
+
+    from harness.analysis.dem_protocols import STUDY_FILE, run_one
+    from harness.dem.config import DemConfig
+    from harness.dem.runner import run_key
+    from harness.provenance import code_hash
+
+    from .datafiles import SMALL_CONFIG, SMALL_RUN, small_dataset
+
+    cfg = DemConfig(**SMALL_CONFIG)
+    folder = tmp_path / run_key(cfg)
+    shutil.copytree(SMALL_RUN, folder / "attempt0")
+    old = {"code_hash": "0123456789abcdef", "stopped": None, "wall_seconds": 42.0, "stages": [{"n_contacts": -1}]}
+    (folder / STUDY_FILE).write_text(json.dumps(old))
+    result = run_one(cfg, tmp_path, noise_seeds=[])
+    assert result["code_hash"] == code_hash("dem_protocols") and result["wall_seconds"] == 42.0
+    assert [s["n_contacts"] for s in result["stages"]] == [small_dataset().n_contacts]
+    assert json.loads((folder / STUDY_FILE).read_text())["code_hash"] == result["code_hash"]
+    (folder / "attempt0" / "screen.log").unlink()  # a fresh entry is read, not measured
+    assert run_one(cfg, tmp_path, noise_seeds=[])["stages"] == result["stages"]
+

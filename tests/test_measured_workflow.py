@@ -153,6 +153,10 @@ def test_validation_grid_mode_on_a_tiny_grid(tmp_path, small):
     for name in ("validation.csv", "validation.md", "validation.png", "validation_provenance.json",
                  "regression.json", "points.csv"):
         assert (out / name).is_file(), name
+    from harness.provenance import code_hash
+
+    prov = json.loads((out / "validation_provenance.json").read_text())
+    assert prov["code_hash"] == code_hash("measured_validation") and prov["seconds"] > 0
 
 
 @pytest.mark.skipif(not (Path(__file__).parents[1] / "datasets" / "uniaxial_E1GPa_P50MPa").is_dir(),

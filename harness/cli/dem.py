@@ -138,11 +138,14 @@ def _run(args: argparse.Namespace) -> int:
 
 def _protocols(args: argparse.Namespace) -> int:
     import shlex
+    import time
 
     from .dataset import SHIPPED
     from ..analysis.dem_protocols import collect, run_study, write_report
     from ..dem.runner import DEFAULT_CACHE
+    from ..provenance import code_hash
 
+    started, made_from = time.perf_counter(), code_hash("dem_protocols")
     with Bar(desc="DEM protocol runs") as bar:
         runs = run_study(args.protocols or list(_ProtocolNames()), args.geometries, args.seeds,
                          cache_dir=args.cache or DEFAULT_CACHE, shipped=SHIPPED, jobs=args.jobs,
@@ -150,7 +153,7 @@ def _protocols(args: argparse.Namespace) -> int:
                          noise_seeds=args.noise_seeds, cached_only=args.cached_only, progress=bar)
     frame = collect(runs)
     command = "harness " + " ".join(shlex.quote(a) for a in sys.argv[1:])
-    out = write_report(frame, runs, args.out, command)
+    out = write_report(frame, runs, args.out, command, code_hash=made_from, seconds=time.perf_counter() - started)
     print(f"{len(frame)} states from {sum(r.get('ok', False) for r in runs)} runs -> {out / 'README.md'}")
     for r in runs:
         if not r.get("ok"):

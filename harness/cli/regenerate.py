@@ -3,33 +3,35 @@
 from __future__ import annotations
 
 import argparse
-import re
 import time
 from pathlib import Path
 
 from .flags import whole
-from ..paths import DEFAULT_RESULTS, SHIPPED
+from ..paths import DEFAULT_RESULTS, REPO, SHIPPED
+from ..provenance import RESULT_FOLDERS, ResultFolder, folder_state
 from .progress import Bar
 
-#: result folders this command does not make: (folder, the command that does, the file that
-#: records the git commit it was made at)
-LEFT_OUT = (
-    ("measured_validation", "harness measured-validate", "validation_provenance.json"),
-    ("dem_protocols", "harness dem protocols (runs LIGGGHTS; --cached-only reports the cached runs)", "runs.json"),
-    ("inference_scaling", "python -m tests.benchmarks.scaling / .compare / .sweep_reuse (its README.md "
-     "names the arguments)", "provenance.json"),
-)
+
+def _duration(seconds: float) -> str:
+    return f"{seconds:.0f} s" if seconds < 120 else f"{seconds / 60:.0f} min"
 
 
-def left_out_lines(results: Path = DEFAULT_RESULTS) -> list[str]:
-    """One line per folder of LEFT_OUT: the command that makes it and the git commit(s) it
-    records (the folder's code may be older than this checkout's)."""
+def left_out_lines(results: Path = DEFAULT_RESULTS, folders: tuple[ResultFolder, ...] = RESULT_FOLDERS,
+                   root: Path = REPO) -> list[str]:
+    """Per folder of RESULT_FOLDERS (the ones this command does not make): whether each of its
+    records is fresh (made from the folder's current code hash) or stale (another hash, or
+    none recorded), how long it took last time (or the declared estimate) and the command
+    that remakes it."""
     out = []
-    for folder, command, record in LEFT_OUT:
-        path = results / folder / record
-        commits = sorted(set(re.findall(r'"git_commit": "([0-9a-f]{7,40})', path.read_text()))) if path.is_file() else []
-        made = f"made at git {', '.join(c[:12] for c in commits)}" if commits else "no recorded commit"
-        out.append(f"  results/{folder}/: not regenerated here ({made}); made by {command}")
+    for folder in folders:
+        states = folder_state(folder, results, root)
+        verdict = "fresh" if all(s.fresh for s in states) else "STALE"
+        out.append(f"  results/{folder.name}/: {verdict} (code hash now {states[0].current}; "
+                   f"about {_duration(folder.minutes * 60)} to remake all of it)")
+        for s in states:
+            made = "fresh" if s.fresh else (f"stale: made from {s.recorded}" if s.recorded else "stale: no code hash")
+            took = f"{_duration(s.seconds)} last time" if s.seconds is not None else "time not recorded"
+            out.append(f"    {s.what.removeprefix(f'results/{folder.name}/')}: {made}, {took}; {s.record.command}")
     return out
 
 
@@ -65,5 +67,5 @@ def _regenerate(args: argparse.Namespace) -> int:
 
     code = regenerate_all(jobs=args.jobs)
     print(f"regenerate: done in {time.time() - started:.0f} s; see results/README.md")
-    print("\n".join(["Left as they are:", *left_out_lines()]))
+    print("\n".join(["Not made by this command (harness.provenance.RESULT_FOLDERS):", *left_out_lines()]))
     return code

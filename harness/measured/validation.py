@@ -135,9 +135,11 @@ def run_validation(out: Path | None = None, replicates: int = 8, refit: bool = F
     import os
 
     from ..io.readers import resolve_dataset
+    from ..provenance import code_hash, provenance
 
     out = Path(out) if out is not None else OUT
     t0 = time.perf_counter()
+    made_from = code_hash("measured_validation")  # before the run: an edit meanwhile leaves it stale
     if sweep_dataset is None:
         names = grid_names(root)
         if not names:
@@ -187,11 +189,10 @@ def run_validation(out: Path | None = None, replicates: int = 8, refit: bool = F
     _write_tables(table, fit, out, stem, mode, replicates)
     if mode == "sweep":
         points.to_csv(out / f"{stem}_regression_points.csv", index=False)
-    from ..provenance import provenance
-
-    prov = {**provenance(), "mode": mode, "replicates": replicates, "validation_seed": VALIDATION_SEED,
+    prov = {**provenance(), "code_hash": made_from, "mode": mode, "replicates": replicates,
+            "validation_seed": VALIDATION_SEED,
             "datasets": sorted(set(names)), "noise_scales": scales, "regression": fit.to_dict() if fit else None,
-            "workers": workers, "fit_seconds": fit_seconds, "total_seconds": time.perf_counter() - t0,
+            "workers": workers, "fit_seconds": fit_seconds, "seconds": time.perf_counter() - t0,
             "command": "harness measured-validate" + (" --refit" if refit else "")
             + (f" --sweep {sweep_dataset}" if mode == "sweep" else "") + f" --replicates {replicates}"}
     (out / f"{stem}_provenance.json").write_text(json.dumps(prov, indent=2, default=str) + "\n")

@@ -11,14 +11,16 @@ peer's time to each set-up's, and writes it as CSV.
 from __future__ import annotations
 
 import argparse
+import sys
 import time
 from pathlib import Path
 
 import pandas as pd
 
 from harness.inference import build_problem, solve
+from harness.provenance import code_hash
 
-from .scaling import provenance
+from .scaling import provenance, write_provenance
 from .setups import benchmark_dataset, timed_setups
 
 OUT = Path(__file__).parents[2] / "results" / "inference_scaling" / "bench591.csv"
@@ -29,6 +31,7 @@ def main(argv=None) -> None:
     ap.add_argument("--rounds", type=int, default=3)
     ap.add_argument("--out", type=Path, default=OUT)
     args = ap.parse_args(argv)
+    started, made_from = time.perf_counter(), code_hash("inference_scaling")
     exact, noisy, ds_name = benchmark_dataset()
     reference = solve(build_problem(noisy), "clarabel", tol=1e-10, formulation="aux", linear_solver="qdldl",
                       max_iter=400).objective
@@ -53,6 +56,8 @@ def main(argv=None) -> None:
     df["load_average_at_start"] = str(meta["load_average_at_start"])
     args.out.parent.mkdir(parents=True, exist_ok=True)
     df.to_csv(args.out, index=False)
+    write_provenance(args.out, made_from, started, "tests.benchmarks.compare",
+                     list(sys.argv[1:] if argv is None else argv))
     print(f"{ds_name}: {noisy.n_particles} particles, {noisy.n_contacts} contacts; "
           f"{args.rounds} interleaved rounds; load average {meta['load_average_at_start']}")
     print(df.drop(columns=["dataset", "n_particles", "load_average_at_start"]).to_markdown(

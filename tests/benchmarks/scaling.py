@@ -4,7 +4,9 @@
 
 Synthetic jittered-lattice packings (tests/synthetic.py) with forces not balanced
 (speed only: b = K_st f + stress noise at scale 1), method 3, norm form, exact cones.
-Writes scaling.csv, scaling.png and provenance.json (versions, git commit, machine).
+Writes scaling.csv, scaling.png and, in provenance.json under outputs["scaling.csv"], the
+versions, git commit, machine, command, seconds and the code hash of results/inference_scaling
+(harness.provenance.RESULT_FOLDERS; the rows of an --append carry the hash they were made at).
 """
 
 from __future__ import annotations
@@ -24,6 +26,7 @@ import pandas as pd
 
 from harness.inference import build_problem, solve
 from harness.data.perturbations import add_stress_noise
+from harness.provenance import code_hash, record_entry, write_record
 
 from ..synthetic import lattice_packing
 
@@ -58,6 +61,27 @@ def provenance() -> dict:
         "load_average_at_start": os.getloadavg(),
         "note": "shared 2-core machine; a concurrent DEM job may inflate timings",
     }
+
+
+def write_provenance(out: Path, made_from: str, started: float, module: str, argv: list[str],
+                     appended: pd.DataFrame | None = None) -> None:
+    """Record ``out``'s making in provenance.json beside it (outputs[out.name]): provenance(),
+    the command, its seconds since ``started`` (perf_counter) and the code hash it was made
+    from. ``appended``: the whole table of a run that added rows to earlier ones, each row
+    with the code_hash it was made at: the hash is recorded only when every row has it
+    (else code_hash None and the hashes found), and the earlier runs' seconds and commands
+    at the same hash are added."""
+    entry = {**provenance(), "command": " ".join(["python -m", module, *argv]), "code_hash": made_from,
+             "seconds": time.perf_counter() - started}
+    if appended is not None:
+        before = record_entry(out.parent / "provenance.json", out.name)
+        if before.get("code_hash") == made_from:
+            entry["seconds"] += before.get("seconds") or 0.0
+            entry["command"] = "; ".join([before.get("command", "?"), entry["command"]])
+        hashes = sorted(set(appended.get("code_hash", pd.Series(["none"])).fillna("none")))
+        if hashes != [made_from]:
+            entry.update(code_hash=None, code_hashes=hashes)
+    write_record(out.parent / "provenance.json", entry, output=out.name)
 
 
 #: set-ups: (back-end, options). "ipm" is the default back-end's choice for these problems.
@@ -115,9 +139,8 @@ def main(argv=None) -> None:
     if args.one:
         print(json.dumps(one_row(args.one, args.configs[0], args.time_limit)))
         return
+    started, made_from = time.perf_counter(), code_hash("inference_scaling")
     OUT.mkdir(parents=True, exist_ok=True)
-    meta = provenance()
-    (OUT / "provenance.json").write_text(json.dumps(meta, indent=2) + "\n")
     csv = OUT / "scaling.csv"
     rows = pd.read_csv(csv).to_dict("records") if args.append and csv.is_file() else []
     for n in args.sizes:
@@ -126,13 +149,15 @@ def main(argv=None) -> None:
             out = subprocess.run([sys.executable, "-m", "tests.benchmarks.scaling", "--one", str(n),
                                   "--configs", name, "--time-limit", str(args.time_limit)],
                                  capture_output=True, text=True, cwd=OUT.parents[1], check=True)
-            rows.append(json.loads(out.stdout.strip().splitlines()[-1]))
+            rows.append({**json.loads(out.stdout.strip().splitlines()[-1]), "code_hash": made_from})
             print(rows[-1], flush=True)
             pd.DataFrame(rows).to_csv(csv, index=False)
     df = pd.DataFrame(rows)
     for name, g in df.groupby("config"):
         print(f"{name}: time ~ N^{fit_exponent(g):.2f}")
     plot(df)
+    write_provenance(csv, made_from, started, "tests.benchmarks.scaling",
+                     list(sys.argv[1:] if argv is None else argv), df if args.append else None)
 
 
 def plot(df: pd.DataFrame) -> None:

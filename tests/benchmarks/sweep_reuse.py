@@ -12,6 +12,7 @@ the last digits of a factorisation can vary from run to run under load).
 from __future__ import annotations
 
 import argparse
+import sys
 import time
 from pathlib import Path
 
@@ -21,8 +22,9 @@ import pandas as pd
 from harness.inference import build_problem, solve
 from harness.inference.solvers import ipm_
 from harness.data.perturbations import add_stress_noise
+from harness.provenance import code_hash
 
-from .scaling import provenance
+from .scaling import provenance, write_provenance
 from .setups import benchmark_dataset
 
 OUT = Path(__file__).parents[2] / "results" / "inference_scaling" / "sweep_reuse.csv"
@@ -34,6 +36,7 @@ def main(argv=None) -> None:
     ap.add_argument("--rounds", type=int, default=3)
     ap.add_argument("--out", type=Path, default=OUT)
     args = ap.parse_args(argv)
+    started, made_from = time.perf_counter(), code_hash("inference_scaling")
     exact, _, name = benchmark_dataset()
     problems = [build_problem(add_stress_noise(exact, 1.0, np.random.default_rng(k))) for k in range(args.draws)]
     best = {"cold": np.inf, "warm": np.inf}
@@ -54,6 +57,8 @@ def main(argv=None) -> None:
                git_commit=meta["git_commit"], load_average_at_start=str(meta["load_average_at_start"]))
     args.out.parent.mkdir(parents=True, exist_ok=True)
     pd.DataFrame([row]).to_csv(args.out, index=False)
+    write_provenance(args.out, made_from, started, "tests.benchmarks.sweep_reuse",
+                     list(sys.argv[1:] if argv is None else argv))
     print(pd.DataFrame([row]).T.to_string(header=False))
 
 
