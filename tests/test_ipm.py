@@ -177,18 +177,24 @@ def test_numpy_kernels_equal_the_compiled_ones_on_large_cones_where_sums_are_exa
         assert ours[name].tobytes() == value.tobytes(), name
 
 
-def test_large_problems_use_the_compiled_kernels(monkeypatch):
-    """The dispatch: below COMPILED_FROM entries NumPy, from there numba."""
+def test_large_problems_and_long_runs_use_the_compiled_kernels(monkeypatch):
+    """The dispatch: NumPy, but numba from COMPILED_FROM entries on, and for good once the
+    NumPy kernels of the process have handled COMPILED_AFTER entries."""
     from harness.inference.solvers import cone_arrays, cones_compiled
 
     calls = []
     monkeypatch.setattr(cone_arrays, "prod", lambda *a: calls.append("numpy"))
     monkeypatch.setattr(cones_compiled, "prod", lambda *a: calls.append("compiled"))
-    starts = np.array([0, 3], np.int64)
-    cones.prod(starts, np.ones(3), np.ones(3))
+    monkeypatch.setattr(cones, "_numpy_entries", 0)
+    monkeypatch.setattr(cones, "COMPILED_AFTER", 7)
+    starts, x = np.array([0, 3], np.int64), np.ones(3)
+    cones.prod(starts, x, x)
     monkeypatch.setattr(cones, "COMPILED_FROM", 3)
-    cones.prod(starts, np.ones(3), np.ones(3))
-    assert calls == ["numpy", "compiled"]
+    cones.prod(starts, x, x)
+    monkeypatch.setattr(cones, "COMPILED_FROM", 4)
+    for _ in range(3):
+        cones.prod(starts, x, x)
+    assert calls == ["numpy", "compiled", "numpy", "numpy", "compiled"]
 
 
 def test_mkl_sparse_products_equal_scipys():
