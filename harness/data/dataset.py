@@ -16,7 +16,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import pandas as pd
 
 from ..files import atomic_folder
 from .conventions import WALL
@@ -168,6 +167,8 @@ class Dataset:
     def _write(self, folder: Path, leave_out: frozenset[str] = frozenset()) -> None:
         """Write the four files of the on-disk format into ``folder`` (which exists), without
         the derivable column groups named in ``leave_out`` ("normal", "point", "stress")."""
+        import pandas as pd  # here: reading a dataset needs no pandas (0.3 s of start-up)
+
         particles = pd.DataFrame(
             {"id": self.particle_id, "x": self.centre_m[:, 0], "y": self.centre_m[:, 1],
              "z": self.centre_m[:, 2], "radius": self.radius_m, "volume": self.volume_m3}

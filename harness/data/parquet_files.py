@@ -11,10 +11,13 @@ metadata is kept (the tables have a plain range index). Every value is written b
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-import pandas as pd
 import pyarrow as pa
 import pyarrow.parquet as pq
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 ZSTD_LEVEL = 19
 

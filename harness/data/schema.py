@@ -23,7 +23,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import pandas as pd
 
 from .conventions import VOIGT, WALL
 from .derived_columns import NORMAL_RULE, POINT_RULE, STRESS_RULE, contact_normals, contact_points, contact_stresses
@@ -219,8 +218,8 @@ def _read(folder: Path, kind: str, counts: dict[str, int], required: bool = True
         for c in columns:
             if c.name in frame.columns and c.dtype in ("int64", "float64"):
                 s = frame[c.name]
-                if not pd.api.types.is_numeric_dtype(s) or pd.api.types.is_bool_dtype(s):
-                    raise DatasetError(f"{path}: column {c.name!r} is stored as {s.dtype}, not as numbers "
+                if s.dtype.kind not in "iuf":
+                    raise DatasetError(f"{path}: column {c.name!r} is stored as {frame.stored[c.name]}, not as numbers "
                                        f"({c.dtype}{', ' + c.unit if c.unit else ''})")
     if kind in counts and counts[kind] != len(frame):
         raise DatasetError(f"{path}: {len(frame)} rows, but {SIDECAR} says counts.{kind} = {counts[kind]} "
@@ -249,12 +248,12 @@ def _integers(table: Table, column: str) -> np.ndarray:
 
 def _booleans(table: Table, column: str) -> np.ndarray:
     s = table.frame[column]
-    if pd.api.types.is_bool_dtype(s):
-        return s.to_numpy(bool)
-    txt = table.text(column).str.lower()
-    truth = txt.map({"true": True, "1": True, "false": False, "0": False, "": False})
-    table.fail(truth.isna().to_numpy(), lambda r: f"column {column!r}: {txt.iloc[r]!r} is not true/false")
-    return truth.to_numpy(bool)
+    if s.dtype == bool:
+        return s.copy()
+    txt = np.strings.lower(table.text(column).astype(str)).astype(object)
+    table.fail(~np.isin(txt, ["true", "1", "false", "0", ""]),
+               lambda r: f"column {column!r}: {txt[r]!r} is not true/false")
+    return np.isin(txt, ["true", "1"])
 
 
 def _unit_vectors(table: Table, names: tuple[str, str, str], what: str) -> np.ndarray:
@@ -316,7 +315,7 @@ def _particle_columns(pt: Table) -> tuple[np.ndarray, ...]:
     if not len(pt.frame):
         raise DatasetError(f"{pt.path}: no particles (the table has no rows)")
     pid = _integers(pt, "id")
-    pt.ids = pd.Series(pid)
+    pt.ids = pid
     pt.fail(pid < 0, lambda r: f"column 'id': {pid[r]} is negative (-1 stands for a wall in contacts)")
     pt.unique(pt.ids, "particle id")
     centre = np.column_stack([pt.numbers(c) for c in "xyz"])
@@ -335,7 +334,7 @@ def _wall_columns(wt: Table | None) -> tuple[tuple[str, ...], np.ndarray, np.nda
     if wt is not None and len(wt.frame):
         names = wt.text("name")
         wt.ids = names
-        wt.fail((names == "").to_numpy(), "column 'name': blank wall name")
+        wt.fail(names == "", "column 'name': blank wall name")
         wt.unique(names, "wall name")
         wall_name = tuple(names)
         wall_normal = _unit_vectors(wt, ("nx", "ny", "nz"), "wall normal")
@@ -361,18 +360,19 @@ def _contact_bodies(folder: Path, ct: Table, pt: Table, pid: np.ndarray,
         raise DatasetError(f"{folder}: walls.parquet is missing (or empty), but {ct.name} has "
                            f"{int(is_wall.sum())} wall contacts (q = -1)")
     wall_txt = ct.text("wall")
-    w_index = pd.Index(list(wall_name), dtype=object).get_indexer(wall_txt.to_numpy(object))
+    found, unknown = positions_in(np.array(wall_name, dtype=object), wall_txt)
+    w_index = np.where(unknown, -1, found)
     known_walls = ", ".join(wall_name) if wall_name else "none: no walls table"
 
     def unknown_wall(r: int) -> str:
-        name = wall_txt.iloc[r]
+        name = wall_txt[r]
         if name == "":
             return "column 'wall' is empty, but q = -1 marks a wall contact"
         return f"column 'wall': {name!r} is not a wall{did_you_mean(name, wall_name)} (walls: {known_walls})"
 
     ct.fail(is_wall & (w_index < 0), unknown_wall)
-    ct.fail(~is_wall & (wall_txt != "").to_numpy(),
-            lambda r: f"column 'wall': {wall_txt.iloc[r]!r} given for a particle pair (q = {q_id[r]}); leave it empty")
+    ct.fail(~is_wall & (wall_txt != ""),
+            lambda r: f"column 'wall': {wall_txt[r]!r} given for a particle pair (q = {q_id[r]}); leave it empty")
     w = np.where(is_wall, w_index, WALL).astype(np.int64)
     dup, earlier = first_duplicates(pair_keys(p, q, is_wall, w))
     ct.fail(dup, lambda r: f"a second contact between the same bodies (first at {ct.place(int(earlier[r]))})")

@@ -9,7 +9,6 @@ from ..data.dataset import Dataset
 from ..errors import UserError
 from ..registry import READERS
 from .config import DemConfig
-from .runner import assemble_run
 
 
 def _is_liggghts_stage(path: Path) -> bool:
@@ -24,6 +23,9 @@ def _is_liggghts_stage(path: Path) -> bool:
 def read_liggghts_stage(path: str | Path) -> Dataset:
     """Assemble stage k of a LIGGGHTS run from its dumps, as ``harness dem run`` does (the
     servo wall positions come from the stage's DUMPED marker in screen.log)."""
+    from .runner import assemble_run  # here: reading any dataset imports this module (a registered
+    # reader), and the runner's imports (pandas among them) take ~0.3 s
+
     path = Path(path)
     run_dir = path.parent
     for cfg_file in (run_dir / "config.json", run_dir.parent / "result.json"):

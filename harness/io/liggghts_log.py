@@ -3,11 +3,14 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
-import pandas as pd
 
 from .liggghts_dump import DumpFormatError
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 MARKER = "HARNESS "
 
@@ -17,6 +20,8 @@ def read_thermo(path: str | Path) -> pd.DataFrame:
 
     The repeated first row of each run (the set-up row) is dropped.
     """
+    import pandas as pd  # here: reading a dataset imports this module, and pandas takes ~0.3 s
+
     path = Path(path)
     try:
         lines = path.read_text(errors="replace").splitlines()

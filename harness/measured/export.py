@@ -10,7 +10,6 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-import pandas as pd
 
 from ..data.dataset import STRESS_COLUMNS, Dataset
 from ..data.perturbations import NOISE_DIAGONAL, NOISE_OFF_DIAGONAL
@@ -26,6 +25,8 @@ def export_measured(ds: Dataset, folder: str | Path, *, fmt: str = "csv", length
     """Write ``ds`` to ``folder`` as particles/contacts/walls tables (``fmt`` csv or parquet)
     plus measured.toml; lengths in ``length_unit``, stresses and E in ``stress_unit``.
     ``noise_fraction``: the stress-noise level written to [noise], in units of E."""
+    import pandas as pd  # here: importing the measured-data package (reading any dataset does) needs none
+
     if fmt not in FORMATS:
         raise MeasuredDataError(f"format {fmt!r}: expected one of {', '.join(FORMATS)}")
     L = unit_factor(length_unit, "length", "export length unit")

@@ -13,18 +13,22 @@ import logging
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from typing import TYPE_CHECKING
+
 import numpy as np
-import pandas as pd
 
 from ..data.conventions import WALL
 from ..data.dataset import STRESS_COLUMNS, Dataset
 from .config import CONFIG_NAME, MeasuredConfig, load_config
 from ..data.sign_convention import stress_sign_problem
-from ..data.table_checks import FORMATS, Table, did_you_mean, read_frame, show, surface_gaps
+from ..data.table_checks import FORMATS, Columns, Table, did_you_mean, read_frame, show, surface_gaps
 from ..data.table_checks import find_table as _find_table
 from .errors import MeasuredDataError
 from .unit_checks import contact_scale_mismatch, radius_volume_mismatch
 from ..registry import READERS
+
+if TYPE_CHECKING:  # pandas is imported by the functions that use it: reading any dataset loads
+    import pandas as pd  # this module (a registered reader), and pandas takes ~0.3 s to import
 
 log = logging.getLogger(__name__)
 
@@ -53,7 +57,7 @@ class MeasuredData:
         return int(np.isnan(self.dataset.stress_pa).any(axis=1).sum())
 
 
-def _table(path: Path, frame: pd.DataFrame) -> Table:
+def _table(path: Path, frame: Columns) -> Table:
     table = Table(path, frame, MeasuredDataError)
     table.blank_rule = " (only the stress columns s11 ... s12 may be blank, for a missing stress)"
     return table
@@ -101,7 +105,9 @@ def read_measured(folder: str | Path) -> MeasuredData:
     pa = _particles(folder, cfg, warnings)
     wa = _walls(folder, cfg, pa.index_of)
     ct = read_table(find_table(folder, "contacts"), "contacts")
-    cid = ct.text("id")
+    import pandas as pd
+
+    cid = pd.Series(ct.text("id"))
     if not len(cid):
         raise MeasuredDataError(f"{ct.path}: no contacts (the table has only its header)")
     ct.ids = cid
@@ -156,6 +162,8 @@ class _Walls:
 
 
 def _particles(folder: Path, cfg: MeasuredConfig, warnings: list[str]) -> _Particles:
+    import pandas as pd
+
     L, S = cfg.length_unit_m, cfg.stress_unit_pa
     pt = read_table(find_table(folder, "particles"), "particles")
     pid = pt.numbers("id")
@@ -197,13 +205,15 @@ def _particles(folder: Path, cfg: MeasuredConfig, warnings: list[str]) -> _Parti
 
 
 def _walls(folder: Path, cfg: MeasuredConfig, index_of: pd.Series) -> _Walls:
+    import pandas as pd
+
     L = cfg.length_unit_m
     wall_path = find_table(folder, "walls", required=False)
     wall_name: tuple[str, ...] = ()
     wall_normal, wall_point = np.zeros((0, 3)), np.zeros((0, 3))
     if wall_path is not None:
         wt = read_table(wall_path, "walls")
-        names = wt.text("name")
+        names = pd.Series(wt.text("name"))
         wt.ids = names
         wt.fail((names == "").to_numpy(), "blank wall name")
         wt.unique(names, "wall name")
@@ -222,10 +232,12 @@ def _walls(folder: Path, cfg: MeasuredConfig, index_of: pd.Series) -> _Walls:
 def _contact_bodies(ct: Table, pa: _Particles, wa: _Walls) -> tuple[np.ndarray, ...]:
     """(p, q, wall, swapped) per contact: p the particle, q the other particle or WALL, the
     wall's row (WALL when none), and whether body1 was the wall."""
+    import pandas as pd
+
     index_of, wall_of, wall_name, pid = pa.index_of, wa.index, wa.name, pa.pid
     body_index, body_wall = [], []
     for col in ("body1", "body2"):
-        txt = ct.text(col)
+        txt = pd.Series(ct.text(col))
         part = txt.map(index_of).to_numpy(float, copy=True)
         wall = txt.map(wall_of).to_numpy(float, copy=True)
         # "12.0" written by a spreadsheet is particle 12
@@ -261,6 +273,8 @@ def _contact_bodies(ct: Table, pa: _Particles, wa: _Walls) -> tuple[np.ndarray, 
 def _check_duplicates(ct: Table, pa: _Particles, wa: _Walls, p: np.ndarray, q: np.ndarray, w: np.ndarray,
                       cid: pd.Series) -> None:
     """The same particle pair twice, or the same particle against the same wall twice."""
+    import pandas as pd
+
     pid, wall_name, is_wall = pa.pid, wa.name, q == WALL
     lo = np.where(is_wall, p, np.minimum(p, q))
     hi = np.where(is_wall, -1 - w, np.maximum(p, q))
