@@ -272,3 +272,14 @@ def test_an_indefinite_factorisation_is_retried_with_a_larger_shift(packing, mon
     monkeypatch.setattr(type(factor), "factor", always_failing)
     with pytest.raises(ipm_.PardisoError):  # every shift tried: the caller's status says so
         ipm_._Newton(ops, factor, W, 1e-6)
+
+
+def test_the_slice_through_a_pinned_optimum_is_that_point(packing):
+    """Exact stresses on the 591-sphere packing pin the forces (full column rank): the slice
+    {x feasible : A x = A x0} is the point x0 itself, whatever the weight on |x|^2."""
+    pb = build_problem(packing[0])
+    x0 = pb.unknowns(solve(pb, "ipm").forces_n)
+    for weight in (1e-2, 1.0):
+        status, x = ipm_.least_norm_on_slice(pb, through=x0, weight=weight / pb.n_contacts, tol=1e-9)
+        assert status == "optimal"
+        assert np.linalg.norm(x - x0) <= 1e-5 * np.linalg.norm(x0)

@@ -5,11 +5,14 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import scipy.sparse as sp
 
 from harness.data.perturbations import add_stress_noise, drop_stresses, shift_origin
 from harness.inference import InferenceSettings, infer
 from harness.inference import optimal_set as osx
+from harness.inference import solve
 from harness.inference.problem import build_problem
+from harness.inference.solvers import ipm_
 
 from .datafiles import small_dataset
 
@@ -116,3 +119,48 @@ def test_every_eq12_form_has_a_least_norm_selection(exact, form):
     chosen = p.objective_value(p.unknowns(os_.selection_forces_n))
     assert chosen <= res.solution.objective + osx.margin(p, res.solution.objective, 1e-8)
     assert np.linalg.norm(os_.selection_forces_n) <= np.linalg.norm(res.solution.forces_n) * (1 + 1e-6)
+
+
+
+@pytest.fixture(scope="module", params=["exact", "noisy"])
+def face(request, exact):
+    """(problem, the ipm's point) on a face of optima: 90 % of the stresses withheld, exact
+    (zero optimum) or under the paper's noise (a nonzero optimum; 556 unknowns, 528 equations)."""
+    ds = exact if request.param == "exact" else add_stress_noise(exact, scale=1.0, rng=np.random.default_rng(4))
+    p = build_problem(drop_stresses(ds, n_p=0.9, rng=np.random.default_rng(1)))
+    sol = solve(p, "ipm")
+    assert sol.status == "optimal"
+    return p, p.unknowns(sol.forces_n)
+
+
+def test_the_ipm_selection_moves_along_a_face_of_exact_optima(exact):
+    ds = drop_stresses(exact, n_p=0.9, rng=np.random.default_rng(1))
+    p = build_problem(ds)
+    x0 = p.unknowns(solve(p, "ipm").forces_n)
+    fast = osx._ipm_selection(p, x0)
+    assert np.linalg.norm(p.forces(fast) - p.forces(x0)) > osx.MOVED_RELATIVE * np.linalg.norm(p.forces(x0))
+
+
+def _off_slice(p, x, x0):
+    A = sp.vstack([p.A_eq, p.A_st])
+    return np.linalg.norm(A @ (x - x0)) / np.linalg.norm(A @ x0)
+
+
+def test_the_ipm_finds_clarabels_least_norm_point_of_the_slice(face):
+    """The exact-penalty selection in the ipm and Clarabel's equality-constrained QP: the
+    same point of {x feasible : A x = A x0}, the ipm's not farther from the origin."""
+    p, x0 = face
+    fast, ref = osx._ipm_selection(p, x0), osx._clarabel_selection(p, slice_through=x0)
+    assert fast is not None and _off_slice(p, fast, x0) <= osx.SLICE_RELATIVE
+    assert fast @ fast <= (ref @ ref) * (1 + 1e-6)
+    assert np.linalg.norm(fast - ref) <= 1e-4 * np.linalg.norm(ref)
+
+
+def test_a_selection_that_leaves_the_slice_is_not_kept(face, monkeypatch):
+    """Too large a weight on |x|^2 makes the penalty inexact: the minimiser trades residual
+    for norm, and the check on |A (x - x0)| refuses it."""
+    p, x0 = face
+    status, x = ipm_.least_norm_on_slice(p, through=x0, weight=1e3 / p.n_contacts, tol=osx.SLICE_TOL)
+    assert status == "optimal" and _off_slice(p, x, x0) > osx.SLICE_RELATIVE
+    monkeypatch.setattr(osx, "SLICE_WEIGHTS", (1e3,))
+    assert osx._ipm_selection(p, x0) is None

@@ -20,7 +20,6 @@ solving Eq. 12 through a solver back-end (``harness.registry.SOLVERS``).
 from __future__ import annotations
 
 import dataclasses
-import functools
 import math
 import time
 from dataclasses import dataclass, field
@@ -106,24 +105,16 @@ def method_name(inference: dict[str, Any]) -> tuple[str, dict[str, Any]]:
 
 # ---- the built-ins: Eq. 12 through a solver back-end ----------------------------------
 
-@functools.lru_cache(maxsize=1)
-def _reuse_cache():
-    """The ipm's ReuseCache of this process: a sweep's points in one worker share it (its
-    noise draws of one packing keep the matrices, so the factorisation's analysis)."""
-    from .solvers.ipm_ import ReuseCache
-
-    return ReuseCache()
-
-
 def _eq12(measured: Dataset, settings: dict[str, Any] | InferenceSettings, **fixed: Any) -> MethodResult:
     from .api import InferenceSettings, infer
+    from .solvers.ipm_ import process_cache
 
     given = settings.to_dict() if isinstance(settings, InferenceSettings) else settings
     clash = {k for k in fixed if k in given and given[k] != fixed[k]}
     if clash:
         raise UserError(f"settings {sorted(clash)} are fixed by this method ({fixed})")
     s = settings if isinstance(settings, InferenceSettings) else InferenceSettings.from_dict({**settings, **fixed})
-    res = infer(measured, s, require_optimal=False, examine=False, solver_cache=_reuse_cache())
+    res = infer(measured, s, require_optimal=False, examine=False, solver_cache=process_cache())
     sol = res.solution
     info = {"solver": sol.solver, "solver_version": sol.solver_version, "formulation": sol.formulation,
             "objective": sol.objective, "native_status": sol.native_status}

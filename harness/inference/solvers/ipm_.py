@@ -190,6 +190,8 @@ class _Operators:
 
     def _set_data(self, problem: Problem) -> None:
         self.lam = float(problem.lam)
+        #: diagonal of the objective's quadratic term 1/2 z' P z (zero: the literal Eq. 12)
+        self.p = np.zeros(self.n + 2)
         self.c = np.zeros(self.n + 2)
         self.c[self.n], self.c[self.n + 1] = self.lam, 1.0
         self.h = np.zeros(self.lay.size)
@@ -250,7 +252,7 @@ class _Newton:
         # 3x3 blocks Dmu W^-2 Dmu of the friction cones, W^-2 of the half-lines
         hv = np.concatenate([W.friction_blocks(ops.dmu), 1.0 / W.eta[lay.nn_cones] ** 2])
         values[ops.blk_pos] += hv  # the contacts' blocks do not overlap
-        diagonal = values[ops.diag_pos]  # a copy (fancy index): only the diagonal is shifted
+        diagonal = values[ops.diag_pos] + ops.p[:n]  # a copy (fancy index): only the diagonal is shifted
         scale = max(1.0, float(diagonal.max(initial=1.0)))
         for bump in REGULARIZATION_BUMPS:
             # near a degenerate optimum (all cones at their apex) rounding can leave the
@@ -264,7 +266,7 @@ class _Newton:
                 if bump == REGULARIZATION_BUMPS[-1]:
                     raise
         self.factor = factor
-        self.dt = np.array([e1, e2])
+        self.dt = np.array([e1, e2]) + ops.p[n:]
         # rank-4 term U C U' from the two large cones: U's columns are G' u and G' v of
         # each (u = J v), whose x parts are opposite, so two sparse solves give M^-1 U
         self.U, cinv = np.zeros((n + 2, 4)), np.zeros((4, 4))
@@ -287,8 +289,9 @@ class _Newton:
         return out
 
     def matvec(self, dz: np.ndarray) -> np.ndarray:
-        """G' W^-2 G dz, exactly (no regularisation)."""
-        return self.ops.GT(self.W.apply2(self.ops.G(dz), True))
+        """(P + G' W^-2 G) dz, exactly (no regularisation)."""
+        return self.ops.GT(self.W.apply2(self.ops.G(dz), True)) + (self.ops.p * dz if dz.ndim == 1
+                                                                   else self.ops.p[:, None] * dz)
 
     def approx(self, r: np.ndarray) -> np.ndarray:
         """The factored (regularised) normal equations solved for ``r``, the rank-4 term by
@@ -330,7 +333,7 @@ class _Newton:
         return dz
 
     def solve(self, lam: np.ndarray, bx: np.ndarray, bz: np.ndarray, bs: np.ndarray):
-        """(dz, ds, dy) with G' dy = bx, G dz + ds = bz, lam o (W dy + W^-1 ds) = bs,
+        """(dz, ds, dy) with P dz + G' dy = bx, G dz + ds = bz, lam o (W dy + W^-1 ds) = bs,
         refined on the first two equations (the third holds by construction): the normal
         equations alone lose the accuracy of dy = W^-2 (G dz - ...) where W^-2 is large,
         near the optimum."""
@@ -339,7 +342,7 @@ class _Newton:
         scale = max(float(np.abs(bx).max()), float(np.abs(bz).max()), 1e-300)
         cg, previous = False, np.inf
         for _ in range(REFINE_STEPS + 1):
-            r1 = bx - ops.GT(dy)
+            r1 = bx - ops.GT(dy) - ops.p * dz
             r2 = bz - Gdz - ds
             self.residual = max(float(np.abs(r1).max()), float(np.abs(r2).max())) / scale
             if self.residual <= REFINE_TOL:
@@ -424,6 +427,14 @@ class ReuseCache:
         self._kept.clear()
 
 
+@functools.lru_cache(maxsize=1)
+def process_cache() -> ReuseCache:
+    """The ReuseCache of this process: a sweep's points in one worker share it (its noise
+    draws of one packing keep the matrices, so the factorisation's analysis), and the
+    examination of an optimum reuses its solve's."""
+    return ReuseCache()
+
+
 def _fingerprint(problem: Problem) -> str:
     """Hash of what the operators and the factor's pattern depend on: the two matrices,
     the unknowns' layout and the friction coefficients (not lambda, not the stresses)."""
@@ -474,15 +485,16 @@ class _Iterate:
 
 
 def _residuals(ops: _Operators, z: np.ndarray, s: np.ndarray, y: np.ndarray):
-    """(rx, rz, pres, dres, gap, pcost, dcost) at (z, s, y): the residuals of G' y + c = 0
+    """(rx, rz, pres, dres, gap, pcost, dcost) at (z, s, y): the residuals of P z + G' y + c = 0
     and G z + s = h, relative as Clarabel measures them, and the duality gap s'y."""
     c, h = ops.c, ops.h
-    Gz, GTy = ops.G(z), ops.GT(y)
-    rz, rx = Gz + s - h, GTy + c
-    pcost, dcost = float(c @ z), float(-h @ y)
+    Gz, GTy, Pz = ops.G(z), ops.GT(y), ops.p * z
+    rz, rx = Gz + s - h, GTy + c + Pz
+    quadratic = 0.5 * float(z @ Pz)
+    pcost, dcost = float(c @ z) + quadratic, float(-h @ y) - quadratic
     gap = float(s @ y)
     pres = float(np.abs(rz).max()) / max(1.0, float(np.abs(h).max() + np.abs(z).max() + np.abs(s).max()))
-    dres = float(np.abs(rx).max()) / max(1.0, float(np.abs(c).max() + np.abs(GTy).max()))
+    dres = float(np.abs(rx).max()) / max(1.0, float(np.abs(c).max() + np.abs(GTy).max() + np.abs(Pz).max()))
     return rx, rz, pres, dres, gap, pcost, dcost
 
 
@@ -623,6 +635,38 @@ def solve(
         primal_residual=run.pres, dual_residual=run.dres, build_seconds=t1 - t0, solve_seconds=t2 - t1,
         solver="ipm", solver_version=f"harness ipm, MKL Pardiso {_mkl_version()}",
         formulation=_formulation(run.factor, precision, run.switched_at))
+
+
+@_solver_environment
+def least_norm_on_slice(problem: Problem, *, through: np.ndarray, weight: float, tol: float = 1e-10,
+                        max_iter: int = 100, time_limit: float | None = None, threads: int | None = None,
+                        cache: ReuseCache | None = None) -> tuple[str, np.ndarray | None]:
+    """(status, scaled unknowns) of min weight/2 |x|^2 + lam |A_eq (x - x0)| + |A_st (x - x0)|
+    over the friction cones, x0 = ``through``: the exact penalty form of the least-norm point
+    of the slice {x feasible : A x = A x0} (the norms vanish on the slice and grow linearly
+    off it, so for a small enough ``weight`` the minimiser lies on the slice; the caller
+    checks that it does). The operators and symbolic factorisation are those of the problem
+    (taken from and kept in ``cache`` like :func:`solve`)."""
+    small = problem.n_unknowns < LARGE_UNKNOWNS
+    threads = threads or 0
+    key = (_fingerprint(problem), threads, "double") if cache is not None and small else None
+    ops, factor = cache.take(key) if key is not None else (None, None)
+    if ops is None:
+        ops = _Operators(problem, threads)
+        factor = PardisoCholesky(ops.pattern, threads=threads, single=False)
+    base, ops = ops, ops.for_problem(problem)
+    lay = ops.lay
+    ops.h = np.zeros(lay.size)
+    ops.h[lay.k1.start + 1:lay.k1.stop] = -(ops.A1 @ through)
+    ops.h[lay.k2.start + 1:lay.k2.stop] = -(ops.A2 @ through)
+    ops.p[: ops.n] = weight
+    run = _iterate(ops, factor, tol=tol, max_iter=max_iter, time_limit=time_limit, step_fraction=0.95,
+                   regularization=1e-16, threads=threads, correctors=1, verbose=False)
+    if key is not None and not run.factor.single:
+        cache.keep(key, base, run.factor)
+    x = run.z[: ops.n] if np.all(np.isfinite(run.z)) else None
+    log.debug("ipm least-norm selection: %s in %d iterations", run.status, run.it)
+    return run.status, x
 
 
 def _formulation(factor: PardisoCholesky, precision: str, switched_at: int | None) -> str:
