@@ -25,7 +25,6 @@ from typing import Literal
 
 import numpy as np
 import scipy.sparse as sp
-import scipy.sparse.linalg as spla
 
 from .attempts import FEASIBLE_VIOLATION, REFUTE_RELATIVE, violation
 from .problem import Problem
@@ -140,6 +139,8 @@ def full_column_rank(problem: Problem) -> bool:
     largest. Row operations and row scalings keep the rank, so a problem with the same
     contacts and stress rows but lever arms about the particle centres gives the answer of
     an origin-shifted one without its conditioning."""
+    import scipy.sparse.linalg as spla  # ~0.25 s of import: only where the rank is tested
+
     A = sp.vstack([problem.A_eq, problem.A_st]).tocsc()
     if A.shape[0] < A.shape[1]:
         return False
