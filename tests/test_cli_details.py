@@ -96,3 +96,27 @@ def test_results_readme_names_the_default_solver():
     line = next(x for x in _settings(find_scenarios(DEFAULT_SCENARIOS)[0]) if x.startswith("- inference:"))
     assert "solver auto: the structured interior point ipm where it applies, Clarabel otherwise" in line
     assert "cone, Clarabel)" not in line
+
+
+def test_each_command_declares_only_its_module_and_the_names_match():
+    """main.COMMANDS names the commands of each module (a command declares only its module's
+    parsers); the help without a command lists every one."""
+    import argparse
+    import importlib
+
+    from harness.cli.main import COMMANDS, build_parser
+
+    for module, names in COMMANDS.items():
+        sub = argparse.ArgumentParser().add_subparsers()
+        importlib.import_module(module).register(sub)
+        assert tuple(sub.choices) == names, module
+    every = [n for names in COMMANDS.values() for n in names]
+    assert list(build_parser("infer")._subparsers._group_actions[0].choices) == ["infer"]
+    assert list(build_parser()._subparsers._group_actions[0].choices) == every
+    assert list(build_parser("no-such-command")._subparsers._group_actions[0].choices) == every
+
+
+def test_no_command_shows_every_command(capsys):
+    assert main(["-v"]) == 2
+    out = capsys.readouterr().out
+    assert "infer" in out and "regenerate" in out and "force-networks" in out

@@ -15,20 +15,30 @@ import sys
 
 from ..errors import UserError
 
-#: Modules that contribute sub-commands, in the order shown by --help.
-COMMAND_MODULES = (
-    "harness.cli.dem",
-    "harness.cli.dataset",
-    "harness.cli.infer",
-    "harness.cli.scenarios",
-    "harness.cli.measured",
-    "harness.cli.bench",
-    "harness.cli.figures",
-    "harness.cli.regenerate",
-)
+#: Modules that contribute sub-commands, in the order shown by --help, and the commands each
+#: registers: running one command declares only its module's parsers (declaring all of them
+#: imports the workers, the DEM configuration and the sweep's flags: ~0.1 s of a cold
+#: `harness infer`); tests/test_cli_details.py checks the names against the parsers.
+COMMANDS = {
+    "harness.cli.dem": ("dem",),
+    "harness.cli.dataset": ("dataset",),
+    "harness.cli.infer": ("infer",),
+    "harness.cli.scenarios": ("run", "report", "compare"),
+    "harness.cli.measured": ("infer-measured", "export-measured", "measured-validate"),
+    "harness.cli.bench": ("bench", "methods"),
+    "harness.cli.figures": ("force-networks",),
+    "harness.cli.regenerate": ("regenerate",),
+}
+COMMAND_MODULES = tuple(COMMANDS)
 
 
-def build_parser() -> argparse.ArgumentParser:
+def _command_of(argv: list[str]) -> str | None:
+    """The sub-command named in ``argv`` (its first word that is not an option), if any."""
+    return next((a for a in argv if not a.startswith("-")), None)
+
+
+def build_parser(command: str | None = None) -> argparse.ArgumentParser:
+    """The parser of every command, or only of ``command`` (an unknown name: of every one)."""
     parser = argparse.ArgumentParser(
         prog="harness",
         description="Ground-truth benchmark harness for granular force inference "
@@ -36,18 +46,20 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("-v", "--verbose", action="store_true", help="log progress details")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
-    for name in COMMAND_MODULES:
+    only = [m for m, names in COMMANDS.items() if command in names]
+    for name in only or COMMAND_MODULES:
         importlib.import_module(name).register(sub)
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
+    argv = sys.argv[1:] if argv is None else argv
+    parser = build_parser(_command_of(argv))
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING,
                         format="%(levelname)s %(name)s: %(message)s")
     if not getattr(args, "func", None):
-        parser.print_help()
+        build_parser().print_help()
         return 2
     try:
         return int(args.func(args) or 0)
