@@ -52,4 +52,8 @@ elif [ ! -x "$VENV/bin/python" ] || ! "$VENV/bin/python" -c "" >/dev/null 2>&1; 
   "$PY" -m venv "$VENV"
 fi
 "$VENV/bin/python" -m pip install --quiet --disable-pip-version-check -e '.[test]'
+# the interior point's numba-compiled cone kernels into numba's cache, once (~6-10 s): a process
+# that switches to them (a sweep worker, a large packing) then loads them instead of compiling
+"$VENV/bin/python" -c "from harness.inference.solvers.cones_compiled import compile_all; compile_all()" \
+  || echo "setup: the cone kernels did not compile now; numba compiles them at their first use" >&2
 echo "setup: done; run the harness as $VENV/bin/harness (or: source $VENV/bin/activate)" >&2

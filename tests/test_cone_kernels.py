@@ -95,3 +95,12 @@ def test_large_problems_and_long_runs_use_the_compiled_kernels(monkeypatch):
     for _ in range(3):
         cones.prod(starts, x, x)
     assert calls == ["numpy", "compiled", "numpy", "numpy", "compiled"]
+
+
+def test_compile_all_compiles_the_types_the_interior_point_passes():
+    """scripts/setup.sh fills numba's cache with compile_all: each kernel then has a
+    compiled version for int64 starts and float64 vectors."""
+    cones_compiled.compile_all()
+    for name in ("identity", "prod", "div", "max_step", "min_eig", "lift", "nt_scaling", "scale",
+                 "inverse_square_upper3"):
+        assert getattr(cones_compiled, name)._compiled.signatures, name

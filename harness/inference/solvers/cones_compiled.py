@@ -229,3 +229,22 @@ def inverse_square_upper3(eta: np.ndarray, v: np.ndarray, d: np.ndarray) -> np.n
                 out[6 * k + m] = f * w * d[b + i] * d[b + j]
                 m += 1
     return out
+
+
+def compile_all() -> None:
+    """Compile every kernel for the argument types the interior point passes (int64 cone
+    starts, float64 vectors) into numba's on-disk cache, as scripts/setup.sh does once per
+    checkout: a process that switches to the compiled kernels then loads them (~0.7 s)
+    instead of compiling them (several seconds)."""
+    starts = np.array([0, 3, 4], dtype=np.int64)
+    s, d = np.array([2.0, 0.5, 0.5, 1.0]), np.array([1.0, -0.5, 0.25, -1.0])
+    eta, v = nt_scaling(starts, s, s)
+    identity(starts, 4)
+    prod(starts, s, d)
+    div(starts, s, d)
+    max_step(starts, s, d)
+    min_eig(starts, s)
+    lift(starts, d.copy(), 1.0)
+    for power in (1, -1, 2, -2):
+        scale(starts, eta, v, d, power)
+    inverse_square_upper3(eta[:1], v[:3], d[:3])
