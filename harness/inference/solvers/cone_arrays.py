@@ -76,11 +76,14 @@ def _run_sum(first: np.ndarray, terms: np.ndarray, sign: float = 1.0) -> np.ndar
     """first + sign terms[0] + sign terms[1] + ... per cone (terms (k, n)): up to _ROWWISE
     terms added from the first to the last as the compiled loops do (``total = first;
     total += sign * term``), more pairwise."""
+    add = np.add if sign > 0 else np.subtract  # x - y is x + (-y), to the bit
     if len(terms) > _ROWWISE:
-        return first + sign * np.add.reduce(terms, axis=0)
-    total = first.copy()
-    for term in terms:
-        total += sign * term
+        return add(first, np.add.reduce(terms, axis=0))
+    if not len(terms):
+        return first.copy()
+    total = add(first, terms[0])
+    for term in terms[1:]:
+        add(total, term, out=total)
     return total
 
 
