@@ -45,10 +45,12 @@ _NON_TRANSPOSE, _GENERAL, _INDEX_BASE_ZERO, _FILL_LOWER, _DIAG_NON_UNIT = 10, 20
 def _mkl():
     """MKL's runtime library: $PYPARDISO_MKL_RT, the mkl wheel's lib/ of this
     environment, or the system's libmkl_rt (ImportError naming the wheel if none)."""
-    candidates = [os.environ.get("PYPARDISO_MKL_RT", "")]
-    candidates += sorted(str(p) for p in (Path(sys.prefix) / "lib").glob("libmkl_rt.so*"))
-    candidates.append(ctypes.util.find_library("mkl_rt") or "")
-    for path in filter(None, candidates):
+    def candidates():
+        yield os.environ.get("PYPARDISO_MKL_RT", "")
+        yield from sorted(str(p) for p in (Path(sys.prefix) / "lib").glob("libmkl_rt.so*"))
+        yield ctypes.util.find_library("mkl_rt") or ""  # last: it runs ldconfig and gcc (~20-40 ms)
+
+    for path in filter(None, candidates()):
         try:
             lib = ctypes.CDLL(path)
         except OSError:
