@@ -271,7 +271,10 @@ def _version_of(obj: Any) -> str:
     return "unversioned"
 
 
+@lru_cache(maxsize=None)
 def _dist_version(dist: str) -> str:
+    """The installed version of distribution ``dist``, read once per process (every
+    registration asks: 48 reads of the METADATA file took ~0.1 s of a cold harness infer)."""
     try:
         return importlib.metadata.version(dist)
     except importlib.metadata.PackageNotFoundError:
