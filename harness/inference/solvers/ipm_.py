@@ -19,7 +19,8 @@ numeric Cholesky factorisation (MKL Pardiso) and the rank-4 term by Sherman-Morr
 Woodbury, with iterative refinement on the exact Newton equations. Large problems factor
 in single precision, refined in double (by conjugate gradients preconditioned with the
 factor once plain refinement stalls), and switch to double when that stops paying. The
-cone algebra is compiled (cones.py, numba) and the products with G are MKL's. A
+cone algebra is in NumPy for small problems and compiled by numba for large ones or once a
+process has used it enough (cones.py), and the products with G are MKL's. A
 general conic solver (Clarabel) factors instead the KKT system, which keeps the 12 rows
 per particle of the two large cones beside the ~7 unknowns per particle.
 
