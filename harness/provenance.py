@@ -95,8 +95,8 @@ RESULT_FOLDERS = (
         ("harness.measured.validation",),
         ("harness/inference/solvers/*.py", "datasets/*axial_E*GPa_P*MPa/*", "tests/data/small_uniaxial/**/*",
          "results/fig17/provenance.json#extras.regression"),
-        # the grid 462 s on 2 workers beside other work (2026-12-18), the two sweeps 11 s and 111 s
-        minutes=10),
+        # at 0fa744c: the grid 167 s on 2 workers, the two sweeps 33 s and 39 s (2026-12-18)
+        minutes=4),
     ResultFolder(
         "dem_protocols",
         (Record("provenance.json", None, "harness dem protocols --seeds 1 2 (LIGGGHTS; --cached-only reports "
