@@ -7,9 +7,11 @@ import ast
 import datetime
 import hashlib
 import importlib.metadata
+import io
 import json
 import platform
 import subprocess
+import tokenize
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
@@ -181,7 +183,32 @@ def _content(path: Path, key: str | None) -> bytes:
             value = value.get(k) if isinstance(value, dict) else None
         return json.dumps(value, sort_keys=True).encode()
     data = path.read_bytes()
+    if path.suffix == ".py":
+        return _code_text(data)
     return data if b"\0" in data else data.replace(b"\r\n", b"\n")
+
+
+def _code_text(data: bytes) -> bytes:
+    """Python source without its comments, docstrings, blank lines and trailing spaces (an edit
+    of those leaves a folder fresh); the bytes as they are when the file does not parse."""
+    try:
+        text = data.decode("utf-8")
+        tree = ast.parse(data)
+        comments = {t.start[0]: t.start[1] for t in tokenize.generate_tokens(io.StringIO(text).readline)
+                    if t.type == tokenize.COMMENT}
+    except (SyntaxError, UnicodeDecodeError, tokenize.TokenError):
+        return data
+    docstrings: set[int] = set()
+    for node in ast.walk(tree):
+        body = getattr(node, "body", None)
+        first = body[0] if isinstance(body, list) and body else None
+        if isinstance(node, (ast.Module, ast.ClassDef, ast.FunctionDef, ast.AsyncFunctionDef)) \
+                and isinstance(first, ast.Expr) and isinstance(first.value, ast.Constant) \
+                and isinstance(first.value.value, str) and first.lineno > getattr(node, "lineno", 0):
+            docstrings.update(range(first.lineno, first.end_lineno + 1))
+    kept = (line[:comments.get(k, len(line))].rstrip() for k, line in enumerate(text.splitlines(), 1)
+            if k not in docstrings)
+    return "\n".join(line for line in kept if line).encode()
 
 
 def _ignored(path: Path) -> bool:
@@ -208,7 +235,8 @@ def folder_files(folder: ResultFolder, root: Path = REPO) -> dict[str, tuple[Pat
 
 def code_hash(folder: ResultFolder | str, root: Path = REPO) -> str:
     """sha256 (16 hex digits) of the paths and contents of what ``folder``'s numbers depend on
-    (folder_files): the same on any clean checkout of the same sources, whatever the mtimes."""
+    (folder_files; Python files without comments and docstrings): the same on any clean
+    checkout of the same sources, whatever the mtimes."""
     folder = result_folder(folder) if isinstance(folder, str) else folder
     h = hashlib.sha256()
     for rel, (path, key) in sorted(folder_files(folder, root).items()):

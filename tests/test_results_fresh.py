@@ -64,6 +64,12 @@ def test_hash_ignores_what_a_checkout_makes_by_itself(tmp_path):
     crlf = tmp_path / "pkg" / "b.py"
     crlf.write_bytes(crlf.read_bytes().replace(b"\n", b"\r\n"))  # a Windows checkout's line ends
     assert code_hash(folder, tmp_path) == before
+    d = tmp_path / "pkg" / "sub" / "d.py"  # comments, docstrings and blank lines
+    d.write_text('"""The module."""\nimport numpy  # arrays\n\n\ndef h():\n    """One, σ.\n\n    Units: N."""\n'
+                 '    # the answer\n    return 1\n')
+    assert code_hash(folder, tmp_path) == before
+    d.write_text('"""The module."""\nimport numpy\n\ndef h():\n    """One."""\n    return "# 1"\n')
+    assert code_hash(folder, tmp_path) != before  # a string that looks like a comment is code
 
 
 def test_records_are_fresh_only_at_the_current_hash(tmp_path):
