@@ -10,8 +10,6 @@ def pytest_addoption(parser):
     parser.addoption("--run-slow", action="store_true", help="also run the long DEM tests")
     parser.addoption("--benchmarks", action="store_true",
                      help="collect tests/benchmarks (timed with --benchmark-enable)")
-    parser.addoption("--results-fresh", action="store_true",
-                     help="also check that every result folder harness regenerate leaves is fresh")
 
 
 def pytest_ignore_collect(collection_path, config):
@@ -26,8 +24,6 @@ def pytest_collection_modifyitems(config, items):
     for item in items:
         if "slow" in item.keywords and not config.getoption("--run-slow"):
             item.add_marker(pytest.mark.skip(reason="long DEM run: pass --run-slow"))
-        if "results_fresh" in item.keywords and not config.getoption("--results-fresh"):
-            item.add_marker(pytest.mark.skip(reason="freshness of results/: pass --results-fresh"))
         if "liggghts" in item.keywords and no_liggghts:
             item.add_marker(pytest.mark.skip(reason="the liggghts binary is not installed"))
 
