@@ -2,7 +2,7 @@
 (tests/benchmarks/setups.py: a shipped dataset with stress noise, 591 spheres by
 default): our set-ups (the default ipm, Clarabel) against the CVXPY peers at their best.
 
-    python3 -m pytest tests/benchmarks --benchmarks --benchmark-enable
+    python3 -m pytest tests/benchmarks --benchmarks --benchmark-enable -n 0
 
 Without --benchmark-enable each case runs once, as a check that it reaches the reference
 optimum. For same-run ratios use ``python -m tests.benchmarks.compare``.
