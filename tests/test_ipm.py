@@ -133,14 +133,40 @@ def packing():
     return exact, add_stress_noise(exact, 1.0, np.random.default_rng(0))
 
 
-@pytest.mark.parametrize("method, lam", [(3, 1.0), (3, 100.0), (3, 0.01), (2, 1.0)])
-def test_ipm_reaches_clarabels_optimum(packing, method, lam):
-    pb = build_problem(packing[1], method=method, lam=lam)
+@pytest.mark.parametrize("method, lam, norm", [(3, 1.0, 2), (3, 100.0, 2), (3, 0.01, 2), (2, 1.0, 2),
+                                              (3, 1.0, 1), (3, 100.0, 1), (2, 0.1, 1)])
+def test_ipm_reaches_clarabels_optimum(packing, method, lam, norm):
+    pb = build_problem(packing[1], method=method, lam=lam, norm=norm)
     ref = solve(pb, "clarabel", tol=1e-10)
     sol = solve(pb, "ipm")
     assert sol.status == "optimal"
     assert abs(sol.objective - ref.objective) <= 1e-7 * ref.objective
     assert sol.solver == "ipm" and sol.iterations < 40
+
+
+def test_one_norm_normal_equations_are_the_newton_matrix(packing):
+    """j = 1: the bounds eliminated (Schur complement) and put back must solve the full
+    normal equations P + G' W^-2 G, at a point far from central (scalings 1e-8 to 1)."""
+    pb = build_problem(packing[1], norm=1)
+    newton, r = _ill_conditioned_newton(pb, single=False)
+    assert isinstance(newton, ipm_._NewtonOneNorms) and len(r) == newton.ops.n_z
+    newton.ops.p[:] = 0.5  # a quadratic term on every unknown, the bounds too
+    newton = ipm_._newton(newton.ops, newton.factor, newton.W, 1e-16)
+    dz = newton.solve_normal(r)
+    assert np.linalg.norm(r - newton.matvec(dz)) <= 1e-9 * np.linalg.norm(r)
+    # the slice selection of the optimal set is for j = 2 only
+    with pytest.raises(ValueError, match="j = 2"):
+        ipm_.least_norm_on_slice(pb, through=np.zeros(pb.n_unknowns), weight=1.0)
+
+
+def test_the_norms_do_not_share_a_cache_entry(packing):
+    cache = ipm_.ReuseCache()
+    two = solve(build_problem(packing[1]), "ipm", threads=1, cache=cache)
+    one_pb = build_problem(packing[1], norm=1)  # the same matrices, another problem
+    one = solve(one_pb, "ipm", threads=1, cache=cache)
+    ((ops, _),) = cache.kept()
+    assert ops.norm == 1 and one.status == two.status == "optimal"
+    assert one.objective == pytest.approx(solve(one_pb, "clarabel", tol=1e-10).objective, rel=1e-7)
 
 
 def test_mixed_precision_reaches_the_same_optimum(packing):
@@ -162,7 +188,8 @@ def test_ipm_recovers_exact_dem_forces(packing):
 def test_auto_uses_ipm_where_it_applies_and_clarabel_elsewhere(packing):
     noisy = packing[1]
     assert auto.choose(build_problem(noisy)) == "ipm"
-    for kw in (dict(method=1), dict(norm=1), dict(objective="squared"), dict(cone="pyramid")):
+    assert auto.choose(build_problem(noisy, norm=1)) == "ipm"
+    for kw in (dict(method=1), dict(objective="squared"), dict(cone="pyramid")):
         pb = build_problem(noisy, **kw)
         assert ipm_.supports(pb)
         assert auto.choose(pb) == "clarabel"
@@ -204,7 +231,7 @@ def _ill_conditioned_newton(pb, single: bool):
         return v
     W = ipm_._Scaling.of(lay, near_boundary(), near_boundary())
     factor = ipm_.PardisoCholesky(ops.pattern, single=single)
-    return ipm_._Newton(ops, factor, W, 1e-16), rng.standard_normal(ops.n + 2)
+    return ipm_._newton(ops, factor, W, 1e-16), rng.standard_normal(ops.n_z)
 
 
 def test_conjugate_gradients_refine_what_a_single_precision_factor_cannot(packing):
@@ -265,13 +292,13 @@ def test_an_indefinite_factorisation_is_retried_with_a_larger_shift(packing, mon
             raise ipm_.PardisoError("Pardiso phase 22 returned error -4")
         real(self, values)
     monkeypatch.setattr(type(factor), "factor", failing_first)
-    ipm_._Newton(ops, factor, W, 1e-6)
+    ipm_._newton(ops, factor, W, 1e-6)
     assert len(diagonals) == 2 and diagonals[1] > diagonals[0]
     def always_failing(self, values):
         raise ipm_.PardisoError("Pardiso phase 22 returned error -4")
     monkeypatch.setattr(type(factor), "factor", always_failing)
     with pytest.raises(ipm_.PardisoError):  # every shift tried: the caller's status says so
-        ipm_._Newton(ops, factor, W, 1e-6)
+        ipm_._newton(ops, factor, W, 1e-6)
 
 
 def test_the_slice_through_a_pinned_optimum_is_that_point(packing):

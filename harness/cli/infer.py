@@ -35,7 +35,7 @@ def register(subparsers) -> None:
     p.add_argument("--facets", type=whole(3), default=8, help="pyramid facets")
     p.add_argument("--solver", default="auto",
                    help="solver back-end: auto (default: the structured interior point ipm for methods 2 "
-                        "and 3 with 2-norms and cones, Clarabel otherwise), ipm, clarabel, cvxpy, osqp (QPs)")
+                        "and 3 with exact cones, Clarabel otherwise), ipm, clarabel, cvxpy, osqp (QPs)")
     p.add_argument("--tol", type=real(above=0, hi=0.1), default=1e-8, help="solver tolerance, gap and feasibility (default 1e-8)")
     p.add_argument("--stress-noise", type=real(0), default=0.0, metavar="SCALE",
                    help="add Gaussian stress noise (std E*1e-4 diag, E*5e-5 off-diag) x SCALE")

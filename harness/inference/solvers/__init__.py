@@ -34,7 +34,6 @@ DEFAULT_SOLVER = "auto"
 FORMS: dict[str, dict[str, tuple[tuple, str]]] = {
     "ipm": {"method": ((2, 3), "method 1 (equilibrium as a hard constraint)"),
             "objective": (("norm",), "the squared objective"),
-            "norm": ((2,), "1-norms (j = 1)"),
             "cone": (("soc",), "the pyramid friction constraint")},
 }
 

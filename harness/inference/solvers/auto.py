@@ -1,5 +1,5 @@
 """The default back-end "auto": the structured interior point ("ipm", harness.inference.
-solvers.ipm_) for the forms it solves (methods 2 and 3 with 2-norms and exact cones) when
+solvers.ipm_) for the forms it solves (methods 2 and 3, literal sums of norms, exact cones) when
 MKL is installed, Clarabel for every other form, and Clarabel whenever a back-end option
 is given that the ipm does not take (e.g. ``linear_solver``): an option of one back-end
 names that back-end. Which forms the ipm solves is what it declares at registration

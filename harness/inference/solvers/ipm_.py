@@ -1,19 +1,26 @@
-"""Structured interior point for the literal Eq. 12 (methods 2 and 3, 2-norms, exact cones).
+"""Structured interior point for the literal Eq. 12 (methods 2 and 3, exact cones).
 
-    minimise  lam t1 + t2
+    minimise  lam t1 + t2                              (j = 2)
     s.t.      (t1, A_eq x) and (t2, A_st x - b) in second-order cones of size m + 1,
-              (mu x_n, x_t1, x_t2) in a 3-dimensional cone per frictional contact,
+    minimise  lam sum(t1) + sum(t2)                    (j = 1)
+    s.t.      t1 -+ A_eq x >= 0 and t2 -+ (A_st x - b) >= 0 elementwise,
+    and       (mu x_n, x_t1, x_t2) in a 3-dimensional cone per frictional contact,
               x_n >= 0 per frictionless contact.
 
 A primal-dual path-following method with Nesterov-Todd scaling and Mehrotra's
 predictor-corrector (the algorithm of CVXOPT's coneqp, L. Vandenberghe 2010), plus a
 repeated corrector when the step is short (Carpenter, Lustig, Mulvey and Shanno 1993),
-whose Newton step is solved on the normal equations in the unknowns alone,
+whose Newton step is solved on the normal equations in the unknowns alone. For j = 2
 
     G' W^-2 G = A_eq' A_eq / eta1^2 + A_st' A_st / eta2^2 + H + (rank 4),
 
 where H is block diagonal (3 x 3 per contact) and the rank-4 term comes from the two large
-cones (W^-2 = (I + rank 2) / eta^2 for a second-order cone). The sparse part keeps one
+cones (W^-2 = (I + rank 2) / eta^2 for a second-order cone). For j = 1 the bounds t are
+eliminated exactly (each t_i meets only its own two half-lines, of scalings d+ and d-):
+
+    A_eq' D1 A_eq + A_st' D2 A_st + H,   D = diag(4 d+ d- / (d+ + d-)),
+
+the same pattern with other row weights. The sparse part keeps one
 pattern, so its ordering and symbolic factorisation are done once; each iteration does one
 numeric Cholesky factorisation (MKL Pardiso) and the rank-4 term by Sherman-Morrison-
 Woodbury, with iterative refinement on the exact Newton equations. Large problems factor
@@ -22,9 +29,10 @@ factor once plain refinement stalls), and switch to double when that stops payin
 cone algebra is in NumPy for small problems and compiled by numba for large ones or once a
 process has used it enough (cones.py), and the products with G are MKL's. A
 general conic solver (Clarabel) factors instead the KKT system, which keeps the 12 rows
-per particle of the two large cones beside the ~7 unknowns per particle.
+per particle of the two large cones (j = 2) or 24 bounds per particle (j = 1) beside the
+~7 unknowns per particle.
 
-Other problem forms (method 1, 1-norms, the squared objective, pyramids) are refused with
+Other problem forms (method 1, the squared objective, pyramids) are refused with
 ValueError: use Clarabel for them (the "auto" back-end does).
 """
 
@@ -99,22 +107,31 @@ def supports(problem: Problem) -> str:
 
 
 class _Layout:
-    """Where each cone lives in s-space: two large cones, n0 half-lines (cones of size 1),
-    nf 3-cones; ``starts`` for the compiled cone algebra (harness.inference.solvers.cones)."""
+    """Where each cone lives in s-space: the objective's cones (j = 2: two large cones;
+    j = 1: 2 m1 + 2 m2 half-lines, the bounds t1 - A_eq x, t1 + A_eq x, t2 - r2, t2 + r2),
+    n0 half-lines (the frictionless normal forces), nf 3-cones; ``starts`` for the cone
+    algebra (harness.inference.solvers.cones)."""
 
-    def __init__(self, m1: int, m2: int, n0: int, nf: int):
-        self.k1 = slice(0, 1 + m1)
-        self.k2 = slice(1 + m1, 2 + m1 + m2)
+    def __init__(self, m1: int, m2: int, n0: int, nf: int, norm: int = 2):
+        self.norm = norm
+        if norm == 2:
+            self.k1 = slice(0, 1 + m1)
+            self.k2 = slice(1 + m1, 2 + m1 + m2)
+            objective_starts, n_objective = [0, self.k2.start], 2
+        else:
+            self.k1 = slice(0, 2 * m1)             # t1 - A_eq x, then t1 + A_eq x
+            self.k2 = slice(2 * m1, 2 * (m1 + m2))  # t2 - r2, then t2 + r2
+            objective_starts, n_objective = np.arange(self.k2.stop), self.k2.stop
         self.nn = slice(self.k2.stop, self.k2.stop + n0)
         self.soc = slice(self.nn.stop, self.nn.stop + 3 * nf)
         self.size = self.soc.stop
-        self.starts = np.concatenate([[0, self.k2.start], np.arange(self.nn.start, self.nn.stop),
+        self.starts = np.concatenate([objective_starts, np.arange(self.nn.start, self.nn.stop),
                                       np.arange(self.soc.start, self.size + 1, 3)]).astype(np.int64)
         self.degree = len(self.starts) - 1
         self.e = cones.identity(self.starts, self.size)
         #: cone numbers of the half-lines and of the 3-cones
-        self.nn_cones = slice(2, 2 + n0)
-        self.soc_cones = slice(2 + n0, self.degree)
+        self.nn_cones = slice(n_objective, n_objective + n0)
+        self.soc_cones = slice(n_objective + n0, self.degree)
 
     def prod(self, u: np.ndarray, v: np.ndarray) -> np.ndarray:
         return cones.prod(self.starts, u, v)
@@ -164,39 +181,69 @@ class _Scaling:
 
 
 class _Operators:
-    """G, G' and the pattern of the normal equations of one Problem (z = (x, t1, t2));
-    products on ``threads`` MKL threads (0: MKL's default)."""
+    """G, G' and the pattern of the normal equations of one Problem (z = (x, t): t the two
+    epigraph scalars for j = 2, one bound per residual row for j = 1); products on
+    ``threads`` MKL threads (0: MKL's default)."""
 
     def __init__(self, problem: Problem, threads: int = 0):
         self.n = n = problem.n_unknowns
+        self.norm = problem.norm
         self.A1, self.A2 = problem.A_eq.tocsr(), problem.A_st.tocsr()
         self.A1T, self.A2T = self.A1.T.tocsr(), self.A2.T.tocsr()
+        m1, m2 = self.A1.shape[0], self.A2.shape[0]
+        self.n_z = n + (2 if self.norm == 2 else m1 + m2)
         fr = problem.frictional
         first = problem.first_unknown
         self.nn_cols = first[~fr]
         self.soc_cols = (first[fr][:, None] + np.arange(3)).ravel()
         self.mu = np.asarray(problem.mu[fr], float)
         self.dmu = np.stack([self.mu, np.ones_like(self.mu), np.ones_like(self.mu)], 1).ravel()
-        self.lay = _Layout(self.A1.shape[0], self.A2.shape[0], len(self.nn_cols), len(self.mu))
-        # G z = -(t1, A1 x, t2, A2 x, x_n of the frictionless, Dmu x of the frictional)
+        self.lay = _Layout(m1, m2, len(self.nn_cols), len(self.mu), self.norm)
+
         def select(cols, weights):
-            return sp.csr_matrix((weights, (np.arange(len(cols)), cols)), shape=(len(cols), n + 2))
-        pad = sp.csr_matrix((self.A1.shape[0], 2)), sp.csr_matrix((self.A2.shape[0], 2))
-        Gm = -sp.vstack([select([n], [1.0]), sp.hstack([self.A1, pad[0]]), select([n + 1], [1.0]),
-                         sp.hstack([self.A2, pad[1]]), select(self.nn_cols, np.ones(len(self.nn_cols))),
-                         select(self.soc_cols, self.dmu)], format="csr")
+            return sp.csr_matrix((weights, (np.arange(len(cols)), cols)), shape=(len(cols), self.n_z))
+
+        cones_rows = [-select(self.nn_cols, np.ones(len(self.nn_cols))), -select(self.soc_cols, self.dmu)]
+        if self.norm == 2:
+            # G z = -(t1, A1 x, t2, A2 x, x_n of the frictionless, Dmu x of the frictional)
+            pad = sp.csr_matrix((m1, 2)), sp.csr_matrix((m2, 2))
+            objective_rows = [-select([n], [1.0]), -sp.hstack([self.A1, pad[0]]), -select([n + 1], [1.0]),
+                              -sp.hstack([self.A2, pad[1]])]
+        else:
+            # s = t1 - A1 x, t1 + A1 x, t2 - (A2 x - b), t2 + (A2 x - b): G z = (+-A x - t)
+            t1 = sp.hstack([sp.csr_matrix((m1, n)), sp.identity(m1), sp.csr_matrix((m1, m2))])
+            t2 = sp.hstack([sp.csr_matrix((m2, n + m1)), sp.identity(m2)])
+            x1 = sp.hstack([self.A1, sp.csr_matrix((m1, m1 + m2))])
+            x2 = sp.hstack([self.A2, sp.csr_matrix((m2, m1 + m2))])
+            objective_rows = [x1 - t1, -x1 - t1, x2 - t2, -x2 - t2]
+        Gm = sp.vstack([*objective_rows, *cones_rows], format="csr")
         self._G, self._GT = SparseProduct(Gm, threads), SparseProduct(Gm.T.tocsr(), threads)
         self._pattern()
         self._set_data(problem)
 
     def _set_data(self, problem: Problem) -> None:
+        n, lay = self.n, self.lay
         self.lam = float(problem.lam)
         #: diagonal of the objective's quadratic term 1/2 z' P z (zero: the literal Eq. 12)
-        self.p = np.zeros(self.n + 2)
-        self.c = np.zeros(self.n + 2)
-        self.c[self.n], self.c[self.n + 1] = self.lam, 1.0
-        self.h = np.zeros(self.lay.size)
-        self.h[self.lay.k2.start + 1:self.lay.k2.stop] = -problem.b
+        self.p = np.zeros(self.n_z)
+        self.c = np.zeros(self.n_z)
+        if self.norm == 2:
+            self.c[n], self.c[n + 1] = self.lam, 1.0
+        else:
+            m1 = self.A1.shape[0]
+            self.c[n:n + m1], self.c[n + m1:] = self.lam, 1.0
+        self.h = np.zeros(lay.size)
+        self.set_offsets(np.zeros(self.A1.shape[0]), problem.b)
+
+    def set_offsets(self, r1: np.ndarray, r2: np.ndarray) -> None:
+        """The objective's residuals are A_eq x - r1 and A_st x - r2 (Eq. 12: r1 = 0, r2 = b)."""
+        lay, h = self.lay, self.h
+        if self.norm == 2:
+            h[lay.k1.start + 1:lay.k1.stop] = -r1
+            h[lay.k2.start + 1:lay.k2.stop] = -r2
+        else:
+            h[lay.k1] = np.concatenate([r1, -r1])
+            h[lay.k2] = np.concatenate([r2, -r2])
 
     def for_problem(self, problem: Problem) -> "_Operators":
         """These operators (shared) with the weight lambda and the stresses b of
@@ -213,17 +260,20 @@ class _Operators:
 
     def _pattern(self) -> None:
         """Upper-triangle CSR pattern of A1'A1 + A2'A2 + the 3x3 blocks, and where each
-        part's values go in it."""
+        part's values go in it: for j = 2 the values of A1'A1 and A2'A2 (p1, p2), for j = 1
+        the matrices E1, E2 with E w = the values of A' diag(w) A."""
         n = self.n
-        P1 = sp.triu(self.A1T @ self.A1, format="coo")
-        P2 = sp.triu(self.A2T @ self.A2, format="coo")
+        if self.norm == 2:
+            products = [sp.triu(AT @ A, format="coo") for A, AT in ((self.A1, self.A1T), (self.A2, self.A2T))]
+            terms = [(P.row.astype(np.int64) * n + P.col, P.data, None) for P in products]
+        else:
+            terms = [_row_pairs(A, n) for A in (self.A1, self.A2)]
         blk = self.soc_cols.reshape(-1, 3)
         iu, ju = np.triu_indices(3)
         b_rows = np.concatenate([blk[:, iu].ravel(), self.nn_cols])
         b_cols = np.concatenate([blk[:, ju].ravel(), self.nn_cols])
         diag = np.arange(n)
-        keys = [P1.row.astype(np.int64) * n + P1.col, P2.row.astype(np.int64) * n + P2.col,
-                b_rows.astype(np.int64) * n + b_cols, diag.astype(np.int64) * (n + 1)]
+        keys = [terms[0][0], terms[1][0], b_rows.astype(np.int64) * n + b_cols, diag.astype(np.int64) * (n + 1)]
         allkeys = np.sort(np.concatenate(keys))
         # duplicates dropped by hand: np.unique (NumPy 2.4, hash-based) took 2.8 s here at
         # 175,000 unknowns, sort and compare 0.3 s
@@ -232,28 +282,46 @@ class _Operators:
         self.pattern = sp.csr_matrix((np.ones(len(allkeys)), (rows, cols)), shape=(n, n))
         self.pattern.sort_indices()
         # CSR order of a row-major sorted unique key list is the key order itself
-        self.p1 = np.zeros(len(allkeys))
-        np.add.at(self.p1, np.searchsorted(allkeys, keys[0]), P1.data)
-        self.p2 = np.zeros(len(allkeys))
-        np.add.at(self.p2, np.searchsorted(allkeys, keys[1]), P2.data)
-        self.blk_pos = np.searchsorted(allkeys, keys[2])
-        self.diag_pos = np.searchsorted(allkeys, keys[3])
+        positions = [np.searchsorted(allkeys, k) for k in keys]
+        if self.norm == 2:
+            self.p1, self.p2 = np.zeros(len(allkeys)), np.zeros(len(allkeys))
+            for into, pos, (_, values, _) in zip((self.p1, self.p2), positions, terms):
+                np.add.at(into, pos, values)
+        else:
+            self.E1, self.E2 = (
+                SparseProduct(sp.csr_matrix((values, (pos, row)), shape=(len(allkeys), A.shape[0])), self._G.threads)
+                for pos, (_, values, row), A in zip(positions, terms, (self.A1, self.A2)))
+        self.blk_pos = positions[2]
+        self.diag_pos = positions[3]
+
+
+def _row_pairs(A: sp.csr_matrix, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(key i n + j, a_ri a_rj, r) of every pair i <= j of non-zeros of each row r of A: the
+    terms of A' diag(w) A's upper triangle (keys row-major), each to be weighted by w_r."""
+    A = sp.csr_matrix(A)
+    A.sum_duplicates()
+    A.sort_indices()
+    row = np.repeat(np.arange(A.shape[0]), np.diff(A.indptr))
+    counts = A.indptr[1:][row] - np.arange(A.nnz)  # partners at or after each non-zero
+    first = np.repeat(np.arange(A.nnz), counts)
+    second = first + np.arange(len(first)) - np.repeat(np.cumsum(counts) - counts, counts)
+    keys = A.indices[first].astype(np.int64) * n + A.indices[second]
+    return keys, A.data[first] * A.data[second], row[first]
 
 
 class _Newton:
-    """The normal equations G' W^-2 G of one iteration, factored, and solves with them."""
+    """The normal equations (P + G' W^-2 G) of one iteration, factored, and solves with
+    them: the sparse matrix in ``ops.pattern`` (its values from the subclass) factored with
+    a diagonal shift, the rest by ``approx``."""
 
-    def __init__(self, ops: _Operators, factor: PardisoCholesky, W: _Scaling, reg: float):
+    def __init__(self, ops: _Operators, factor: PardisoCholesky, W: _Scaling, reg: float, values: np.ndarray):
         self.ops, self.W, lay = ops, W, ops.lay
         self.residual = 0.0  # relative residual of the last solve's Newton equations
         self.cg_steps = 0    # conjugate-gradient steps taken
-        n = ops.n
-        e1, e2 = 1.0 / W.eta[0] ** 2, 1.0 / W.eta[1] ** 2
-        values = e1 * ops.p1 + e2 * ops.p2
         # 3x3 blocks Dmu W^-2 Dmu of the friction cones, W^-2 of the half-lines
         hv = np.concatenate([W.friction_blocks(ops.dmu), 1.0 / W.eta[lay.nn_cones] ** 2])
         values[ops.blk_pos] += hv  # the contacts' blocks do not overlap
-        diagonal = values[ops.diag_pos] + ops.p[:n]  # a copy (fancy index): only the diagonal is shifted
+        diagonal = values[ops.diag_pos] + ops.p[:ops.n]  # a copy (fancy index): only the diagonal is shifted
         scale = max(1.0, float(diagonal.max(initial=1.0)))
         for bump in REGULARIZATION_BUMPS:
             # near a degenerate optimum (all cones at their apex) rounding can leave the
@@ -267,38 +335,14 @@ class _Newton:
                 if bump == REGULARIZATION_BUMPS[-1]:
                     raise
         self.factor = factor
-        self.dt = np.array([e1, e2]) + ops.p[n:]
-        # rank-4 term U C U' from the two large cones: U's columns are G' u and G' v of
-        # each (u = J v), whose x parts are opposite, so two sparse solves give M^-1 U
-        self.U, cinv = np.zeros((n + 2, 4)), np.zeros((4, 4))
-        for k, A_T in enumerate((ops.A1T, ops.A2T)):
-            eta, v = W.large_cone(k)
-            a = A_T @ v[1:]
-            self.U[:n, 2 * k], self.U[:n, 2 * k + 1] = a, -a  # -A' u[1:] and -A' v[1:]
-            self.U[n + k, 2 * k:2 * k + 2] = -v[0]           # -u0 = -v0
-            cinv[2 * k:2 * k + 2, 2 * k:2 * k + 2] = eta ** 2 * np.array([[0.0, -0.5], [-0.5, -float(v @ v)]])
-        X = factor.solve(self.U[:n, ::2])
-        self.Q = np.empty_like(self.U)
-        self.Q[:n, ::2], self.Q[:n, 1::2] = X, -X
-        self.Q[n:] = self.U[n:] / self.dt[:, None]
-        self.cap = np.linalg.inv(cinv + self.U.T @ self.Q)
 
-    def _sparse_solve(self, r: np.ndarray) -> np.ndarray:
-        out = np.empty_like(r)
-        out[: self.ops.n] = self.factor.solve(r[: self.ops.n])
-        out[self.ops.n:] = r[self.ops.n:] / (self.dt if r.ndim == 1 else self.dt[:, None])
-        return out
+    def approx(self, r: np.ndarray) -> np.ndarray:
+        """The factored (regularised) normal equations solved for ``r``."""
+        raise NotImplementedError
 
     def matvec(self, dz: np.ndarray) -> np.ndarray:
         """(P + G' W^-2 G) dz, exactly (no regularisation)."""
-        return self.ops.GT(self.W.apply2(self.ops.G(dz), True)) + (self.ops.p * dz if dz.ndim == 1
-                                                                   else self.ops.p[:, None] * dz)
-
-    def approx(self, r: np.ndarray) -> np.ndarray:
-        """The factored (regularised) normal equations solved for ``r``, the rank-4 term by
-        Sherman-Morrison-Woodbury."""
-        y = self._sparse_solve(r)
-        return y - self.Q @ (self.cap @ (self.U.T @ y))
+        return self.ops.GT(self.W.apply2(self.ops.G(dz), True)) + self.ops.p * dz
 
     def solve_normal(self, r: np.ndarray, refine: int = 3) -> np.ndarray:
         """The normal equations solved for ``r``, refined ``refine`` times."""
@@ -370,6 +414,77 @@ class _Newton:
         return dz, ds, dy, Gdz
 
 
+
+
+class _NewtonTwoNorms(_Newton):
+    """j = 2: the sparse part A1'A1 / eta1^2 + A2'A2 / eta2^2 + H, the rank-4 term of the
+    two large cones by Sherman-Morrison-Woodbury."""
+
+    def __init__(self, ops: _Operators, factor: PardisoCholesky, W: _Scaling, reg: float):
+        n = ops.n
+        e1, e2 = 1.0 / W.eta[0] ** 2, 1.0 / W.eta[1] ** 2
+        super().__init__(ops, factor, W, reg, e1 * ops.p1 + e2 * ops.p2)
+        self.dt = np.array([e1, e2]) + ops.p[n:]
+        # rank-4 term U C U' from the two large cones: U's columns are G' u and G' v of
+        # each (u = J v), whose x parts are opposite, so two sparse solves give M^-1 U
+        self.U, cinv = np.zeros((n + 2, 4)), np.zeros((4, 4))
+        for k, A_T in enumerate((ops.A1T, ops.A2T)):
+            eta, v = W.large_cone(k)
+            a = A_T @ v[1:]
+            self.U[:n, 2 * k], self.U[:n, 2 * k + 1] = a, -a  # -A' u[1:] and -A' v[1:]
+            self.U[n + k, 2 * k:2 * k + 2] = -v[0]           # -u0 = -v0
+            cinv[2 * k:2 * k + 2, 2 * k:2 * k + 2] = eta ** 2 * np.array([[0.0, -0.5], [-0.5, -float(v @ v)]])
+        X = factor.solve(self.U[:n, ::2])
+        self.Q = np.empty_like(self.U)
+        self.Q[:n, ::2], self.Q[:n, 1::2] = X, -X
+        self.Q[n:] = self.U[n:] / self.dt[:, None]
+        self.cap = np.linalg.inv(cinv + self.U.T @ self.Q)
+
+    def approx(self, r: np.ndarray) -> np.ndarray:
+        """The factored (regularised) normal equations solved for ``r``, the rank-4 term by
+        Sherman-Morrison-Woodbury."""
+        n = self.ops.n
+        y = np.empty_like(r)
+        y[:n] = self.factor.solve(r[:n])
+        y[n:] = r[n:] / self.dt
+        return y - self.Q @ (self.cap @ (self.U.T @ y))
+
+
+class _NewtonOneNorms(_Newton):
+    """j = 1: each bound t_i meets only its own half-lines t_i - a_i'x (scaling d+) and
+    t_i + a_i'x (d-), so the t block is diagonal, D_t = d+ + d- (+ P), coupled to x by
+    A' diag(d- - d+), and eliminating it leaves A1' D1 A1 + A2' D2 A2 + H with
+    D = (4 d+ d- + (d+ + d-) P_t) / D_t, the Schur complement."""
+
+    def __init__(self, ops: _Operators, factor: PardisoCholesky, W: _Scaling, reg: float):
+        n, m1 = ops.n, ops.A1.shape[0]
+        m2 = ops.A2.shape[0]
+        d = 1.0 / W.eta[:ops.lay.k2.stop] ** 2  # the objective's half-lines come first
+        plus = np.concatenate([d[:m1], d[2 * m1:2 * m1 + m2]])
+        minus = np.concatenate([d[m1:2 * m1], d[2 * m1 + m2:]])
+        p_t = ops.p[n:]
+        self.dt = plus + minus + p_t
+        self.g = minus - plus
+        w = (4.0 * plus * minus + (plus + minus) * p_t) / self.dt
+        super().__init__(ops, factor, W, reg, ops.E1 @ w[:m1] + ops.E2 @ w[m1:])
+
+    def approx(self, r: np.ndarray) -> np.ndarray:
+        """The factored (regularised) normal equations solved for ``r``: x from the Schur
+        complement, then the bounds."""
+        ops, n, m1 = self.ops, self.ops.n, self.ops.A1.shape[0]
+        gt = self.g * r[n:] / self.dt
+        dx = self.factor.solve(r[:n] - ops.A1T @ gt[:m1] - ops.A2T @ gt[m1:])
+        out = np.empty_like(r)
+        out[:n] = dx
+        out[n:] = (r[n:] - self.g * np.concatenate([ops.A1 @ dx, ops.A2 @ dx])) / self.dt
+        return out
+
+
+def _newton(ops: _Operators, factor: PardisoCholesky, W: _Scaling, reg: float) -> _Newton:
+    """The normal equations of one iteration for the problem's norm j."""
+    return (_NewtonTwoNorms if ops.norm == 2 else _NewtonOneNorms)(ops, factor, W, reg)
+
+
 def _predictor(ops: _Operators, factor: PardisoCholesky, W: _Scaling, regularization: float,
                lam: np.ndarray, rx: np.ndarray, rz: np.ndarray, lam2: np.ndarray):
     """(factor, Newton system, affine-scaling direction) of one iteration: a single-
@@ -377,14 +492,14 @@ def _predictor(ops: _Operators, factor: PardisoCholesky, W: _Scaling, regulariza
     whose refinement no longer reaches REFINE_TOL is replaced by a double one."""
     if factor.single:
         try:
-            newton = _Newton(ops, factor, W, regularization)
+            newton = _newton(ops, factor, W, regularization)
             direction = newton.solve(lam, -rx, -rz, -lam2)
             if newton.residual <= REFINE_TOL:
                 return factor, newton, direction
         except PardisoError as err:
             log.debug("ipm: single precision: %s", err)
         factor = PardisoCholesky(ops.pattern, threads=factor.threads)
-    newton = _Newton(ops, factor, W, regularization)
+    newton = _newton(ops, factor, W, regularization)
     return factor, newton, newton.solve(lam, -rx, -rz, -lam2)
 
 
@@ -393,7 +508,7 @@ def _initial_point(ops: _Operators, factor: PardisoCholesky):
     part shifted inside (one shift for all cones, CVXOPT's, gave a duality gap 1000 times
     the optimum and 6 more iterations on the 591-sphere packing)."""
     lay = ops.lay
-    newton = _Newton(ops, factor, _Scaling.identity(lay), 0.0)
+    newton = _newton(ops, factor, _Scaling.identity(lay), 0.0)
     z = newton.solve_normal(ops.GT(ops.h))   # G'G z = G' h
     s = ops.h - ops.G(z)
     y = ops.G(newton.solve_normal(-ops.c))          # y = G (G'G)^-1 (-c)
@@ -437,9 +552,11 @@ def process_cache() -> ReuseCache:
 
 
 def _fingerprint(problem: Problem) -> str:
-    """Hash of what the operators and the factor's pattern depend on: the two matrices,
-    the unknowns' layout and the friction coefficients (not lambda, not the stresses)."""
+    """Hash of what the operators and the factor's pattern depend on: the norm j, the two
+    matrices, the unknowns' layout and the friction coefficients (not lambda, not the
+    stresses)."""
     h = hashlib.blake2b(digest_size=16)
+    h.update(f"j={problem.norm}".encode())
     for A in (problem.A_eq, problem.A_st):
         A = sp.csr_matrix(A)
         h.update(repr(A.shape).encode())
@@ -579,6 +696,28 @@ def _iterate(ops: _Operators, factor: PardisoCholesky, *, tol: float, max_iter: 
     return _Iterate(status, it, z, pres, dres, factor, switched_at)
 
 
+def _structure(problem: Problem, cache: ReuseCache | None, threads: int,
+               precision: str) -> tuple[tuple | None, _Operators, PardisoCholesky]:
+    """(cache key, operators, factor) for ``problem``: taken from ``cache`` when they fit its
+    matrices (then set to its lambda and stresses), else built. Problems of LARGE_UNKNOWNS
+    unknowns or more are not cached (key None)."""
+    small = problem.n_unknowns < LARGE_UNKNOWNS
+    key = (_fingerprint(problem), threads, precision) if cache is not None and small else None
+    ops, factor = cache.take(key) if key is not None else (None, None)
+    if ops is not None:
+        return key, ops.for_problem(problem), factor
+    ops = _Operators(problem, threads)
+    return key, ops, PardisoCholesky(ops.pattern, threads=threads, single=precision == "mixed")
+
+
+def _keep(cache: ReuseCache | None, key: tuple | None, ops: _Operators, factor: PardisoCholesky,
+          precision: str) -> None:
+    """Keep ``ops`` and ``factor`` in ``cache`` under ``key``, unless a mixed-precision
+    solve gave way to a double factor (the next solve starts single again)."""
+    if key is not None and factor.single == (precision == "mixed"):
+        cache.keep(key, ops, factor)
+
+
 @_solver_environment
 def solve(
     problem: Problem,
@@ -613,22 +752,14 @@ def solve(
     if precision not in (None, "double", "mixed"):
         raise ValueError(f"precision must be 'double' or 'mixed', not {precision!r}")
     t0 = time.perf_counter()
-    small = problem.n_unknowns < LARGE_UNKNOWNS
     threads = threads or 0
-    precision = precision or ("double" if small else "mixed")
-    key = (_fingerprint(problem), threads, precision) if cache is not None and small else None
-    ops, factor = cache.take(key) if key is not None else (None, None)
-    if ops is None:
-        ops = _Operators(problem, threads)
-        factor = PardisoCholesky(ops.pattern, threads=threads, single=precision == "mixed")
-    else:
-        ops = ops.for_problem(problem)
+    precision = precision or ("double" if problem.n_unknowns < LARGE_UNKNOWNS else "mixed")
+    key, ops, factor = _structure(problem, cache, threads, precision)
     t1 = time.perf_counter()
     run = _iterate(ops, factor, tol=tol, max_iter=max_iter, time_limit=time_limit, step_fraction=step_fraction,
                    regularization=regularization, threads=threads, correctors=correctors, verbose=verbose)
     t2 = time.perf_counter()
-    if key is not None and run.factor.single == (precision == "mixed"):
-        cache.keep(key, ops, run.factor)
+    _keep(cache, key, ops, run.factor, precision)
     x = run.z[: ops.n] if np.all(np.isfinite(run.z)) else None
     log.debug("ipm: %s in %d iterations, %.3f s", run.status, run.it, t2 - t1)
     return Solution.from_unknowns(
@@ -647,24 +778,16 @@ def least_norm_on_slice(problem: Problem, *, through: np.ndarray, weight: float,
     of the slice {x feasible : A x = A x0} (the norms vanish on the slice and grow linearly
     off it, so for a small enough ``weight`` the minimiser lies on the slice; the caller
     checks that it does). The operators and symbolic factorisation are those of the problem
-    (taken from and kept in ``cache`` like :func:`solve`)."""
-    small = problem.n_unknowns < LARGE_UNKNOWNS
+    (taken from and kept in ``cache`` like :func:`solve`). j = 2 only (ValueError else)."""
+    if problem.norm != 2 or supports(problem):
+        raise ValueError("the slice selection is for the ipm's j = 2 problems")
     threads = threads or 0
-    key = (_fingerprint(problem), threads, "double") if cache is not None and small else None
-    ops, factor = cache.take(key) if key is not None else (None, None)
-    if ops is None:
-        ops = _Operators(problem, threads)
-        factor = PardisoCholesky(ops.pattern, threads=threads, single=False)
-    base, ops = ops, ops.for_problem(problem)
-    lay = ops.lay
-    ops.h = np.zeros(lay.size)
-    ops.h[lay.k1.start + 1:lay.k1.stop] = -(ops.A1 @ through)
-    ops.h[lay.k2.start + 1:lay.k2.stop] = -(ops.A2 @ through)
+    key, ops, factor = _structure(problem, cache, threads, "double")
+    ops.set_offsets(ops.A1 @ through, ops.A2 @ through)
     ops.p[: ops.n] = weight
     run = _iterate(ops, factor, tol=tol, max_iter=max_iter, time_limit=time_limit, step_fraction=0.95,
                    regularization=1e-16, threads=threads, correctors=1, verbose=False)
-    if key is not None and not run.factor.single:
-        cache.keep(key, base, run.factor)
+    _keep(cache, key, ops, run.factor, "double")  # the next user resets lambda, b and P (for_problem)
     x = run.z[: ops.n] if np.all(np.isfinite(run.z)) else None
     log.debug("ipm least-norm selection: %s in %d iterations", run.status, run.it)
     return run.status, x
