@@ -191,6 +191,28 @@ def test_a_lower_objective_refutes_only_beyond_the_tolerance(noisy):
     assert _refuted(pb, sol, clearly_lower, tol=1e-8) == "as given"
 
 
+def test_refutation_does_not_depend_on_the_unit_of_length(noisy):
+    """The same two points, the objective in N m or in N um (x 1e6 for the moments, the
+    stress rows' unit too): the margin is the solver's tolerance of the objective at
+    f = 0, so the verdict is the same (an absolute margin of tol in N m was not)."""
+    import dataclasses
+
+    from harness.data.perturbations import apply_chain
+    from harness.inference.attempts import _refuted
+
+    metres = build_problem(noisy, method=2, lam=1.0)
+    micrometres = build_problem(apply_chain(noisy, [("unit_change", {"metres_per_unit": 1e-6})], seed=0),
+                                method=2, lam=1.0)
+    verdicts = []
+    for pb in (metres, micrometres):
+        sol = solve(pb, "clarabel")
+        at_zero = pb.objective_value(np.zeros(pb.n_unknowns))
+        for mine, other in ((1e-7, 0.5e-7), (1e-7, 0.95e-7), (1e-3, 0.5e-3)):
+            lower = [("as given", dataclasses.replace(sol, objective=other * at_zero))]
+            verdicts.append(_refuted(pb, dataclasses.replace(sol, objective=mine * at_zero), lower, tol=1e-8))
+    assert verdicts[:3] == verdicts[3:] == ["as given", "", "as given"]
+
+
 def test_a_zero_optimum_is_flagged_degenerate(noisy):
     """A method-1 problem whose only feasible point is f = 0 (here: the hard constraint
     says the normal forces, all >= 0, sum to zero) is optimal and flagged degenerate."""

@@ -99,8 +99,9 @@ def run_attempt(problem: Problem, solver: str, options: dict[str, Any], attempt:
 
 #: an optimal attempt is refuted when an earlier, constraint-feasible attempt reached an
 #: objective lower by more than this fraction of it and by more than the solve's
-#: tolerance (an optimum certified to an absolute gap of tol may lie that far above the
-#: true one: near a zero optimum, exact stresses, 1e-14 against 1e-15 refutes nothing)
+#: tolerance of the objective at f = 0 (:func:`margin`: an optimum certified to a gap of
+#: tol may lie that far above the true one; near a zero optimum, exact stresses, 1e-14
+#: against 1e-15 refutes nothing)
 REFUTE_RELATIVE = 1e-6
 #: the back-ends' default tolerance, for a caller that gives none
 DEFAULT_TOL = 1e-8
@@ -111,6 +112,15 @@ FEASIBLE_VIOLATION = 1e-7
 #: force) below this are zero: the interior point ends 2e-8 to 5e-8 from the apex when
 #: f = 0 is the optimum (measured on method 1 with 1 % of the contacts missing)
 ZERO_FORCE_SCALED = 1e-6
+
+
+def margin(problem: Problem, objective: float, tol: float) -> float:
+    """How far above another point's objective a point may lie and still be optimal
+    (physical units, those of ``objective``): the larger of REFUTE_RELATIVE of it and
+    ``tol`` of the objective at f = 0 (the solver's tolerance on the problem's own scale,
+    so the same in any unit of length). The one margin of the fallback chain's
+    refutation and of the examination (harness.inference.optimal_set.certify)."""
+    return max(REFUTE_RELATIVE * objective, tol * problem.objective_value(np.zeros(problem.n_unknowns)))
 
 
 def violation(problem: Problem, x: np.ndarray) -> float:
@@ -192,11 +202,11 @@ def unsolvable(problem: Problem, points: list[np.ndarray], tol: float) -> str:
 
 def _refuted(problem: Problem, sol: Solution, earlier: list[tuple[str, Solution]], tol: float) -> str:
     """The label of an earlier feasible attempt whose objective beats ``sol``'s by more
-    than REFUTE_RELATIVE of it and more than ``tol``, or ""."""
-    margin = max(REFUTE_RELATIVE * sol.objective, tol)
+    than :func:`margin`, or ""."""
+    allowed = margin(problem, sol.objective, tol)
     for label, other in earlier:
         x = problem.unknowns(other.forces_n)
-        if violation(problem, x) <= FEASIBLE_VIOLATION and other.objective < sol.objective - margin:
+        if violation(problem, x) <= FEASIBLE_VIOLATION and other.objective < sol.objective - allowed:
             return label
     return ""
 

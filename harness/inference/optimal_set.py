@@ -26,7 +26,7 @@ from typing import Literal
 import numpy as np
 import scipy.sparse as sp
 
-from .attempts import FEASIBLE_VIOLATION, REFUTE_RELATIVE, violation
+from .attempts import FEASIBLE_VIOLATION, margin, violation
 from .problem import Problem
 from .solvers.common import normal_rows, pyramid_rows, soc_rows
 
@@ -103,13 +103,6 @@ def zero_level(problem: Problem) -> float:
     """The objective below which a point is at the zero optimum: ZERO_OBJECTIVE_RELATIVE of
     the objective at f = 0 (physical units of the problem's objective)."""
     return ZERO_OBJECTIVE_RELATIVE * problem.objective_value(np.zeros(problem.n_unknowns))
-
-
-def margin(problem: Problem, objective: float, tol: float) -> float:
-    """How far above another point's objective a point may lie and still be optimal: the
-    larger of REFUTE_RELATIVE of its objective and ``tol`` of the objective at f = 0 (the
-    solver's tolerance on the problem's own scale, so the same in any unit of length)."""
-    return max(REFUTE_RELATIVE * objective, tol * problem.objective_value(np.zeros(problem.n_unknowns)))
 
 
 def certify(problem: Problem, objective: float, optimal: bool, true_forces_n: np.ndarray, tol: float,
