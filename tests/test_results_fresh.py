@@ -132,7 +132,8 @@ def test_the_declared_folders_cover_the_code_their_commands_run():
 KNOWN_STALE = {
     "dem_protocols": "made before code hashes were recorded, with inference code older than this "
                      "checkout's; its LIGGGHTS runs (harness dem protocols --seeds 1 2: 26 runs, about 4.5 h "
-                     "on 2 jobs) were not in this session's time, and their cache is gone",
+                     "on 2 jobs) do not fit in one session; a new run cache was started in session 9 "
+                     "(issue 25's notes say where)",
 }
 
 
