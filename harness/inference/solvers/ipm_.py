@@ -414,8 +414,6 @@ class _Newton:
         return dz, ds, dy, Gdz
 
 
-
-
 class _NewtonTwoNorms(_Newton):
     """j = 2: the sparse part A1'A1 / eta1^2 + A2'A2 / eta2^2 + H, the rank-4 term of the
     two large cones by Sherman-Morrison-Woodbury."""
