@@ -174,14 +174,32 @@ def module_closure(modules: tuple[str, ...], root: Path = REPO) -> set[Path]:
     return seen
 
 
+#: significant digits of the numbers of a JSON part that a hash covers: a fit that the same
+#: code makes again differs in its last bits (a worker's cone kernels, NumPy or numba, add
+#: the large cones' sums in different orders; Fig. 17's fit moved by 1e-14 between two
+#: regenerates of one commit), and such a rerun leaves what depends on it fresh
+JSON_DIGITS = 10
+
+
+def _rounded(value):
+    """``value`` with every float rounded to JSON_DIGITS significant digits (lists and dicts through)."""
+    if isinstance(value, float):
+        return float(f"{value:.{JSON_DIGITS}g}")
+    if isinstance(value, dict):
+        return {k: _rounded(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_rounded(v) for v in value]
+    return value
+
+
 def _content(path: Path, key: str | None) -> bytes:
     """A file's bytes with line ends normalised to \\n (text files), or the canonical JSON of the
-    value at dotted ``key`` of a JSON file (null when absent)."""
+    value at dotted ``key`` of a JSON file, its floats rounded (JSON_DIGITS; null when absent)."""
     if key is not None:
         value = json.loads(path.read_text()) if path.is_file() else None
         for k in key.split("."):
             value = value.get(k) if isinstance(value, dict) else None
-        return json.dumps(value, sort_keys=True).encode()
+        return json.dumps(_rounded(value), sort_keys=True).encode()
     data = path.read_bytes()
     if path.suffix == ".py":
         return _code_text(data)

@@ -59,7 +59,9 @@ def test_hash_ignores_what_a_checkout_makes_by_itself(tmp_path):
     (tmp_path / "pkg" / "c.py").write_text("X = 2\n")  # imported by nobody
     (tmp_path / "pkg" / "solvers" / "__pycache__").mkdir()
     (tmp_path / "pkg" / "solvers" / "__pycache__" / "x.cpython-311.pyc").write_bytes(b"\0\1")
-    (tmp_path / "data" / "fit.json").write_text(json.dumps({"extras": {"fit": {"a": 1.0}}, "created": "now"}))
+    # a fit made again by the same code, its last bits moved (another order of a sum)
+    (tmp_path / "data" / "fit.json").write_text(json.dumps({"extras": {"fit": {"a": 1.0 + 3e-14}},
+                                                            "created": "now"}))
     os.utime(tmp_path / "pkg" / "a.py", (0, 0))
     crlf = tmp_path / "pkg" / "b.py"
     crlf.write_bytes(crlf.read_bytes().replace(b"\n", b"\r\n"))  # a Windows checkout's line ends
@@ -70,6 +72,13 @@ def test_hash_ignores_what_a_checkout_makes_by_itself(tmp_path):
     assert code_hash(folder, tmp_path) == before
     d.write_text('"""The module."""\nimport numpy\n\ndef h():\n    """One."""\n    return "# 1"\n')
     assert code_hash(folder, tmp_path) != before  # a string that looks like a comment is code
+
+
+def test_hash_sees_a_fit_that_moved_in_its_tenth_digit(tmp_path):
+    folder = _tree(tmp_path)
+    before = code_hash(folder, tmp_path)
+    (tmp_path / "data" / "fit.json").write_text(json.dumps({"extras": {"fit": {"a": 1.0 + 2e-9}}}))
+    assert code_hash(folder, tmp_path) != before
 
 
 def test_records_are_fresh_only_at_the_current_hash(tmp_path):
