@@ -24,13 +24,15 @@ PACKAGES = ("numpy", "scipy", "clarabel", "osqp", "pandas", "pyarrow", "matplotl
 
 @lru_cache(maxsize=1)
 def git_commit() -> str:
-    """HEAD commit of the harness checkout, '+dirty' when tracked files other than the
-    regenerated results/ have changes (a regeneration rewrites results/ as it goes)."""
+    """HEAD commit of the harness checkout, '+dirty' when tracked files other than those the
+    harness writes itself have changes (a regeneration rewrites results/ as it goes, and
+    `harness measured-validate` the generated part of docs/measured_data.md)."""
     try:
         head = subprocess.run(["git", "rev-parse", "HEAD"], cwd=REPO, capture_output=True, text=True,
                               check=True).stdout.strip()
         dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no", "--", ".",
-                                ":(exclude)results"], cwd=REPO, capture_output=True, text=True).stdout.strip()
+                                ":(exclude)results", ":(exclude)docs/measured_data.md"],
+                               cwd=REPO, capture_output=True, text=True).stdout.strip()
         return head + ("+dirty" if dirty else "")
     except (OSError, subprocess.CalledProcessError):
         return "unknown"

@@ -385,12 +385,16 @@ def test_provenance_calls_a_checkout_dirty_for_code_changes_not_for_rewritten_re
     (tmp_path / "results").mkdir()
     (tmp_path / "results" / "table.csv").write_text("a\n")
     (tmp_path / "code.py").write_text("x = 1\n")
+    (tmp_path / "docs").mkdir()
+    (tmp_path / "docs" / "measured_data.md").write_text("made at git 1\n")
     git("add", ".")
     git("-c", "user.name=t", "-c", "user.email=t@t", "commit", "-q", "-m", "init")
     monkeypatch.setattr(provenance, "REPO", tmp_path)
     commit = provenance.git_commit.__wrapped__
     assert not commit().endswith("+dirty")
     (tmp_path / "results" / "table.csv").write_text("b\n")  # what a regeneration does
+    assert not commit().endswith("+dirty")
+    (tmp_path / "docs" / "measured_data.md").write_text("made at git 2\n")  # what measured-validate does
     assert not commit().endswith("+dirty")
     (tmp_path / "code.py").write_text("x = 2\n")
     assert commit().endswith("+dirty")
