@@ -63,3 +63,38 @@ def test_a_cached_run_measured_by_other_code_is_measured_again_from_its_dumps(tm
     (folder / "attempt0" / "screen.log").unlink()  # a fresh entry is read, not measured
     assert run_one(cfg, tmp_path, noise_seeds=[])["stages"] == result["stages"]
 
+
+
+def test_noise_errors_count_only_optimal_solves(monkeypatch):
+    """A noise draw whose solve is not optimal gives no f_e: the mean is over the others, and
+    the report says how many were optimal."""
+    import dataclasses
+
+    import numpy as np
+
+    import harness.inference as inference
+    from harness.analysis.dem_protocols import noise_errors
+
+    from .datafiles import small_dataset
+
+    ds = small_dataset()
+    real, calls = inference.infer, []
+
+    def infer(*args, **kwargs):
+        res = real(*args, **kwargs)
+        calls.append(res.force_errors["all"].f_e)
+        if len(calls) == 2:  # the second draw's solve stops short of the optimum
+            return dataclasses.replace(res, solution=dataclasses.replace(res.solution, status="max_iter"))
+        return res
+
+    monkeypatch.setattr(inference, "infer", infer)
+    out = noise_errors(ds, [0, 1, 2])
+    assert out["n_optimal"] == 2 and out["noise_seeds"] == [0, 1, 2]
+    assert out["f_e"] == pytest.approx(np.mean([calls[0], calls[2]]))
+    assert out["pinned"] in (True, False)
+    runs = [{"ok": True, "protocol": "baseline", "geometry": "uniaxial", "seed": 1,
+             "stages": [{"pressure_pa": 1e5, "accepted": True, "stage_steps": 1, **out}]}]
+    monkeypatch.setattr("harness.analysis.dem_protocols.paper_table_iv",
+                        lambda: {("uniaxial", 1e5): [0.61, 0.41, 4.91]})
+    frame = collect(runs)
+    assert frame["n_optimal"].tolist() == [2]

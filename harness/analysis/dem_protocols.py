@@ -92,19 +92,30 @@ def table_iv_row(ds: Dataset) -> dict[str, float]:
             "n_contacts": ds.n_contacts}
 
 
-def noise_errors(ds: Dataset, seeds: list[int], scale: float = 1.0) -> dict[str, float]:
-    """Mean and std over ``seeds`` of f_e and theta_e (deg) under stress noise x ``scale`` (method 3)."""
+def noise_errors(ds: Dataset, seeds: list[int], scale: float = 1.0) -> dict[str, Any]:
+    """Mean and std over ``seeds`` of f_e and theta_e (deg) under stress noise x ``scale`` (method 3,
+    the defaults of ``harness infer``), over the optimal solves only (a solve that is not optimal
+    gives no number: ``n_optimal`` of ``noise_seeds``); ``pinned``: the optimum pins the forces
+    of every one of them (False if one is not, None if untested); ``spread_f_e``: the largest
+    f_e spread over an optimal set that does not pin them (0 when every one does)."""
     from ..inference import InferenceSettings, infer
     from ..data.perturbations import add_stress_noise
 
-    fe, te = [], []
+    fe, te, pinned, spread = [], [], [], [0.0]
     for s in seeds:
         noisy = add_stress_noise(ds, scale, np.random.default_rng(s))
         res = infer(noisy, InferenceSettings(), truth=ds, require_optimal=False)
+        if not res.solution.ok:
+            continue
         fe.append(res.force_errors["all"].f_e)
         te.append(res.force_errors["all"].theta_e)
-    return {"f_e": float(np.mean(fe)), "f_e_sd": float(np.std(fe)), "theta_e_deg": float(np.mean(te)),
-            "theta_e_sd": float(np.std(te)), "noise_seeds": list(seeds)}
+        pinned.append(None if res.optimal_set is None else res.optimal_set.identified)
+        if res.spread is not None and np.isfinite(res.spread.get("f_e", np.nan)):
+            spread.append(res.spread["f_e"])
+    stats = {"f_e": float(np.mean(fe)), "f_e_sd": float(np.std(fe)), "theta_e_deg": float(np.mean(te)),
+             "theta_e_sd": float(np.std(te))} if fe else dict.fromkeys(("f_e", "f_e_sd", "theta_e_deg", "theta_e_sd"))
+    return {**stats, "n_optimal": len(fe), "noise_seeds": list(seeds),
+            "pinned": None if not pinned or None in pinned else all(pinned), "spread_f_e": float(max(spread))}
 
 
 def run_one(cfg: DemConfig, cache_dir: Path, *, n_procs: int = 1, timeout_s: float = 7200.0,
@@ -288,7 +299,7 @@ def collect(runs: list[dict[str, Any]]) -> "pd.DataFrame":
                              "accepted", "equilibrium_residual", "max_force_residual", "relaxed_in_deck",
                              "std_normalised_force", "std_normalised_von_mises", "mean_coordination",
                              "n_rattlers", "n_contacts", "stage_steps", "dump_step", "f_e", "f_e_sd",
-                             "theta_e_deg", "theta_e_sd")},
+                             "theta_e_deg", "theta_e_sd", "n_optimal", "noise_seeds", "pinned", "spread_f_e")},
                          **{f"paper_{k}": v for k, v in zip(TABLE_IV, ref)},
                          "source": run.get("source", "LIGGGHTS run " + run.get("run_key", "")),
                          "liggghts_version": run.get("provenance", {}).get("liggghts_version"),
@@ -358,15 +369,21 @@ def write_report(frame: "pd.DataFrame", runs: list[dict[str, Any]], out_dir: Pat
         d = {k: float(np.mean(np.abs(g[k] - g[f"paper_{k}"]))) for k in TABLE_IV}
         lines.append(f"| {name} | {geometry} | {len(g)} | {d[TABLE_IV[0]]:.2f} | {d[TABLE_IV[1]]:.2f} | "
                      f"{d[TABLE_IV[2]]:.2f} | {'yes' if g['accepted'].all() else 'NO'} |")
-    noisy = frame[frame["f_e"].notna()]
+    noisy = frame[frame["n_optimal"].notna()]
     lines += ["", "## f_e and θ_e under stress noise x1, 0.1 MPa", "",
-              "Method 3 (Clarabel, the defaults of `harness infer`), stress noise x1 "
-              "(`harness infer DATASET --stress-noise 1 --seed S`); mean ± sd over the noise seeds "
-              f"{sorted({s for r in runs for st in r.get('stages', []) for s in st.get('noise_seeds', [])})}.", "",
-              "| protocol | geometry | seed | f_e | θ_e (deg) |", "|---|---|---|---|---|"]
+              "Method 3 with the defaults of `harness infer` (solver 'auto': the structured interior point), "
+              "stress noise x1 (`harness infer DATASET --stress-noise 1 --seed S`); mean ± sd over the optimal "
+              "solves of the noise seeds "
+              f"{sorted({s for r in runs for st in r.get('stages', []) for s in st.get('noise_seeds', [])})} "
+              "(optimal: how many were; pinned: whether the optimum pins the forces of each, else the "
+              "largest spread of f_e over its optimal set).", "",
+              "| protocol | geometry | seed | f_e | θ_e (deg) | optimal | pinned |", "|---|---|---|---|---|---|---|"]
     for _, r in noisy.iterrows():
-        lines.append(f"| {r['protocol']} | {r['geometry']} | {r['seed']} | {r['f_e']:.3f} ± {r['f_e_sd']:.3f} | "
-                     f"{r['theta_e_deg']:.2f} ± {r['theta_e_sd']:.2f} |")
+        pinned = {True: "yes", False: f"NO (f_e moves by {r['spread_f_e']:.3f})", None: "untested"}[
+            bool(r["pinned"]) if isinstance(r["pinned"], (bool, np.bool_)) else None]
+        lines.append(f"| {r['protocol']} | {r['geometry']} | {r['seed']} | {_fmt(r['f_e'], '.3f')} ± "
+                     f"{_fmt(r['f_e_sd'], '.3f')} | {_fmt(r['theta_e_deg'], '.2f')} ± {_fmt(r['theta_e_sd'], '.2f')} | "
+                     f"{int(r['n_optimal'])} of {len(r['noise_seeds'])} | {pinned} |")
     failed = [r for r in runs if not r.get("ok")]
     stopped = [r for r in runs if r.get("ok") and (r.get("stopped") or r.get("not_dumped"))]
     if stopped:
