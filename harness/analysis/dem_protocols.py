@@ -8,6 +8,7 @@ failing it, with its numbers), and caches each run under ``<cache>/<run key>/``.
 
 from __future__ import annotations
 
+import functools
 import json
 import logging
 import time
@@ -118,6 +119,19 @@ def noise_errors(ds: Dataset, seeds: list[int], scale: float = 1.0) -> dict[str,
             "pinned": None if not pinned or None in pinned else all(pinned), "spread_f_e": float(max(spread))}
 
 
+@functools.lru_cache(maxsize=1)
+def study_code_hash() -> str:
+    """The code hash of results/dem_protocols (harness.provenance) of the code this process has
+    loaded: taken once, after importing what the measurements import lazily, so a study that
+    runs for hours while the checkout is edited labels its cache entries with the code that
+    measured them (a changed checkout then measures them again)."""
+    from .. import inference  # noqa: F401  (loaded now: the measurements use it)
+    from ..data import perturbations  # noqa: F401
+    from ..provenance import code_hash
+
+    return code_hash("dem_protocols")
+
+
 def run_one(cfg: DemConfig, cache_dir: Path, *, n_procs: int = 1, timeout_s: float = 7200.0,
             noise_seeds: list[int] = (0, 1, 2), stopped_only: bool = False) -> dict[str, Any]:
     """One LIGGGHTS run of a protocol (cached): per stage, Table IV, equilibrium, cost, f_e and theta_e.
@@ -127,11 +141,9 @@ def run_one(cfg: DemConfig, cache_dir: Path, *, n_procs: int = 1, timeout_s: flo
     report such a run's folder as it is (or raise DemRunError when there is none). A cached
     run measured by other harness code (its ``code_hash`` is not the current one of
     results/dem_protocols) is measured again from its dumps, without LIGGGHTS."""
-    from ..provenance import code_hash
-
     folder = cache_dir / run_key(cfg)
     done = folder / STUDY_FILE
-    made_from = code_hash("dem_protocols")
+    made_from = study_code_hash()
     cached = json.loads(done.read_text()) if done.is_file() else None
     if cached is not None and cached.get("code_hash") == made_from:
         return cached

@@ -141,11 +141,10 @@ def _protocols(args: argparse.Namespace) -> int:
     import time
 
     from .dataset import SHIPPED
-    from ..analysis.dem_protocols import collect, run_study, write_report
+    from ..analysis.dem_protocols import collect, run_study, study_code_hash, write_report
     from ..dem.runner import DEFAULT_CACHE
-    from ..provenance import code_hash
 
-    started, made_from = time.perf_counter(), code_hash("dem_protocols")
+    started, made_from = time.perf_counter(), study_code_hash()
     with Bar(desc="DEM protocol runs") as bar:
         runs = run_study(args.protocols or list(_ProtocolNames()), args.geometries, args.seeds,
                          cache_dir=args.cache or DEFAULT_CACHE, shipped=SHIPPED, jobs=args.jobs,
