@@ -98,3 +98,17 @@ def test_noise_errors_count_only_optimal_solves(monkeypatch):
                         lambda: {("uniaxial", 1e5): [0.61, 0.41, 4.91]})
     frame = collect(runs)
     assert frame["n_optimal"].tolist() == [2]
+
+
+def test_cli_exits_3_when_a_run_is_not_done(tmp_path, capsys):
+    """`harness dem protocols` writes its report with what there is, names every run it lacks
+    on stderr and exits 3 (results incomplete); 0 when every run is there."""
+    from harness.cli.main import main
+
+    common = ["dem", "protocols", "--geometries", "triaxial", "--seeds", "1", "--noise-seeds", "0",
+              "--cached-only", "--cache", str(tmp_path / "runs")]
+    assert main(common + ["--protocols", "baseline", "--out", str(tmp_path / "a")]) == 0
+    assert main(common + ["--protocols", "baseline", "servo_snapshot", "--out", str(tmp_path / "b")]) == 3
+    err = capsys.readouterr().err
+    assert "not done: servo_snapshot triaxial seed 1" in err and "baseline" not in err
+    assert "| baseline | triaxial | 0.1 | 1 | yes: " in (tmp_path / "b" / "README.md").read_text()

@@ -141,6 +141,7 @@ def _protocols(args: argparse.Namespace) -> int:
     import time
 
     from .dataset import SHIPPED
+    from ..errors import EXIT_INCOMPLETE, EXIT_OK
     from ..analysis.dem_protocols import collect, run_study, study_code_hash, write_report
     from ..dem.runner import DEFAULT_CACHE
 
@@ -154,7 +155,16 @@ def _protocols(args: argparse.Namespace) -> int:
     command = "harness " + " ".join(shlex.quote(a) for a in sys.argv[1:])
     out = write_report(frame, runs, args.out, command, code_hash=made_from, seconds=time.perf_counter() - started)
     print(f"{len(frame)} states from {sum(r.get('ok', False) for r in runs)} runs -> {out / 'README.md'}")
+    incomplete = []
     for r in runs:
+        what = f"{r.get('protocol')} {r.get('geometry')} seed {r.get('seed')}"
         if not r.get("ok"):
-            print(f"  not done: {r.get('protocol')} {r.get('geometry')} seed {r.get('seed')}: {r['error'].splitlines()[0]}")
-    return 0
+            incomplete.append(f"not done: {what}: {r['error'].splitlines()[0]}")
+        elif r.get("stopped"):
+            incomplete.append(f"stopped: {what}: {r['stopped']}")
+    if "n_optimal" in frame:
+        for _, row in frame[frame["n_optimal"] == 0].iterrows():
+            incomplete.append(f"no optimal solve under noise: {row['protocol']} {row['geometry']} seed {row['seed']}")
+    for line in incomplete:
+        print(f"  {line}", file=sys.stderr)
+    return EXIT_INCOMPLETE if incomplete else EXIT_OK
