@@ -332,6 +332,47 @@ def _fmt(value: Any, spec: str) -> str:
     return "-" if value is None or (isinstance(value, float) and np.isnan(value)) else format(value, spec)
 
 
+def _noise_lines(frame: "pd.DataFrame", runs: list[dict[str, Any]]) -> list[str]:
+    """The README's table of f_e and theta_e under stress noise (optimal solves only)."""
+    noisy = frame[frame["n_optimal"].notna()]
+    lines = ["", "## f_e and θ_e under stress noise x1, 0.1 MPa", "",
+             "Method 3 with the defaults of `harness infer` (solver 'auto': the structured interior point), "
+             "stress noise x1 (`harness infer DATASET --stress-noise 1 --seed S`); mean ± sd over the optimal "
+             "solves of the noise seeds "
+             f"{sorted({s for r in runs for st in r.get('stages', []) for s in st.get('noise_seeds', [])})} "
+             "(optimal: how many were; pinned: whether the optimum pins the forces of each, else the "
+             "largest spread of f_e over its optimal set).", "",
+             "| protocol | geometry | seed | f_e | θ_e (deg) | optimal | pinned |", "|---|---|---|---|---|---|---|"]
+    for _, r in noisy.iterrows():
+        pinned = {True: "yes", False: f"NO (f_e moves by {r['spread_f_e']:.3f})", None: "untested"}[
+            bool(r["pinned"]) if isinstance(r["pinned"], (bool, np.bool_)) else None]
+        lines.append(f"| {r['protocol']} | {r['geometry']} | {r['seed']} | {_fmt(r['f_e'], '.3f')} ± "
+                     f"{_fmt(r['f_e_sd'], '.3f')} | {_fmt(r['theta_e_deg'], '.2f')} ± {_fmt(r['theta_e_sd'], '.2f')} | "
+                     f"{int(r['n_optimal'])} of {len(r['noise_seeds'])} | {pinned} |")
+    return lines
+
+
+def _unfinished_lines(runs: list[dict[str, Any]]) -> list[str]:
+    """The README's lists of runs LIGGGHTS stopped (with their dumped stages) and runs not done."""
+    lines: list[str] = []
+    failed = [r for r in runs if not r.get("ok")]
+    stopped = [r for r in runs if r.get("ok") and (r.get("stopped") or r.get("not_dumped"))]
+    if stopped:
+        lines += ["", "## Runs LIGGGHTS did not finish (their dumped stages are above)", ""]
+        lines += [f"- {r['protocol']} {r['geometry']} seed {r['seed']}: {len(r['stages'])} of "
+                  f"{len(r['config']['pressures_pa'])} stages dumped; "
+                  f"{r.get('stopped') or 'stopped by hand after its last dumped stage'}" for r in stopped]
+    if failed:
+        lines += ["", "## Runs that did not finish", ""]
+        by_reason: dict[str, list[str]] = {}
+        for r in failed:
+            what = f"{r.get('protocol')} {r.get('geometry')} seed {r.get('seed')}"
+            what += f" ({', '.join(f'{p:g}' for p in r['pressures_mpa'])} MPa)" if r.get("pressures_mpa") else ""
+            by_reason.setdefault(r["error"].splitlines()[0], []).append(what)
+        lines += [f"- {reason}: {'; '.join(whats)}" for reason, whats in by_reason.items()]
+    return lines
+
+
 def write_report(frame: "pd.DataFrame", runs: list[dict[str, Any]], out_dir: Path, command: str,
                  code_hash: str | None = None, seconds: float | None = None) -> Path:
     """results/dem_protocols/: protocols.csv (one row per state), runs.json (configs, provenance,
@@ -381,36 +422,7 @@ def write_report(frame: "pd.DataFrame", runs: list[dict[str, Any]], out_dir: Pat
         d = {k: float(np.mean(np.abs(g[k] - g[f"paper_{k}"]))) for k in TABLE_IV}
         lines.append(f"| {name} | {geometry} | {len(g)} | {d[TABLE_IV[0]]:.2f} | {d[TABLE_IV[1]]:.2f} | "
                      f"{d[TABLE_IV[2]]:.2f} | {'yes' if g['accepted'].all() else 'NO'} |")
-    noisy = frame[frame["n_optimal"].notna()]
-    lines += ["", "## f_e and θ_e under stress noise x1, 0.1 MPa", "",
-              "Method 3 with the defaults of `harness infer` (solver 'auto': the structured interior point), "
-              "stress noise x1 (`harness infer DATASET --stress-noise 1 --seed S`); mean ± sd over the optimal "
-              "solves of the noise seeds "
-              f"{sorted({s for r in runs for st in r.get('stages', []) for s in st.get('noise_seeds', [])})} "
-              "(optimal: how many were; pinned: whether the optimum pins the forces of each, else the "
-              "largest spread of f_e over its optimal set).", "",
-              "| protocol | geometry | seed | f_e | θ_e (deg) | optimal | pinned |", "|---|---|---|---|---|---|---|"]
-    for _, r in noisy.iterrows():
-        pinned = {True: "yes", False: f"NO (f_e moves by {r['spread_f_e']:.3f})", None: "untested"}[
-            bool(r["pinned"]) if isinstance(r["pinned"], (bool, np.bool_)) else None]
-        lines.append(f"| {r['protocol']} | {r['geometry']} | {r['seed']} | {_fmt(r['f_e'], '.3f')} ± "
-                     f"{_fmt(r['f_e_sd'], '.3f')} | {_fmt(r['theta_e_deg'], '.2f')} ± {_fmt(r['theta_e_sd'], '.2f')} | "
-                     f"{int(r['n_optimal'])} of {len(r['noise_seeds'])} | {pinned} |")
-    failed = [r for r in runs if not r.get("ok")]
-    stopped = [r for r in runs if r.get("ok") and (r.get("stopped") or r.get("not_dumped"))]
-    if stopped:
-        lines += ["", "## Runs LIGGGHTS did not finish (their dumped stages are above)", ""]
-        lines += [f"- {r['protocol']} {r['geometry']} seed {r['seed']}: {len(r['stages'])} of "
-                  f"{len(r['config']['pressures_pa'])} stages dumped; "
-                  f"{r.get('stopped') or 'stopped by hand after its last dumped stage'}" for r in stopped]
-    if failed:
-        lines += ["", "## Runs that did not finish", ""]
-        by_reason: dict[str, list[str]] = {}
-        for r in failed:
-            what = f"{r.get('protocol')} {r.get('geometry')} seed {r.get('seed')}"
-            what += f" ({', '.join(f'{p:g}' for p in r['pressures_mpa'])} MPa)" if r.get("pressures_mpa") else ""
-            by_reason.setdefault(r["error"].splitlines()[0], []).append(what)
-        lines += [f"- {reason}: {'; '.join(whats)}" for reason, whats in by_reason.items()]
+    lines += _noise_lines(frame, runs) + _unfinished_lines(runs)
     if (out_dir / "conclusion.md").is_file():
         lines += ["", "## Conclusion", "", "See [conclusion.md](conclusion.md) (written from these numbers)."]
     (out_dir / "README.md").write_text("\n".join(lines) + "\n")
