@@ -138,12 +138,7 @@ def test_the_declared_folders_cover_the_code_their_commands_run():
 
 #: folders known to be stale, with why they were not remade: a strict expected failure, so the
 #: suite says so on every run and turns red once the folder is fresh and the entry stays
-KNOWN_STALE = {
-    "dem_protocols": "made before code hashes were recorded, with inference code older than this "
-                     "checkout's; its LIGGGHTS runs (harness dem protocols --seeds 1 2: 26 runs, about 4.5 h "
-                     "on 2 jobs) do not fit in one session; a new run cache was started in session 9 "
-                     "(issue 25's notes say where)",
-}
+KNOWN_STALE: dict[str, str] = {}
 
 
 @pytest.mark.results_fresh
