@@ -108,9 +108,10 @@ RESULT_FOLDERS = (
         ("harness.analysis.dem_protocols",),
         ("harness/inference/solvers/*.py", "liggghts_inputs/**/*", "harness/reference/published_values.toml",
          "datasets/*axial_E1GPa_P0.1MPa/*", "datasets/*axial_E1GPa_P0.5MPa/*", "datasets/*axial_E1GPa_P1MPa/*"),
-        # six LIGGGHTS runs took 7455 s (results/dem_protocols/runs.json, wall_seconds): the 26 of
-        # --seeds 1 2 about 9 h of runs, on 2 jobs
-        minutes=270),
+        # the 26 LIGGGHTS runs of --seeds 1 2: 23,185 s of run wall summed (results/dem_protocols/
+        # provenance.json, liggghts_seconds; sessions 9-10, some of it paused), about 3.2 h on 2
+        # jobs; from a cache that keeps the runs, measured again in about 15 s
+        minutes=195),
     ResultFolder(
         "inference_scaling",
         (Record("provenance.json", "scaling.csv",
