@@ -177,11 +177,15 @@ def module_closure(modules: tuple[str, ...], root: Path = REPO) -> set[Path]:
     return seen
 
 
-#: significant digits of the numbers of a JSON part that a hash covers: a fit that the same
-#: code makes again differs in its last bits (a worker's cone kernels, NumPy or numba, add
-#: the large cones' sums in different orders; Fig. 17's fit moved by 1e-14 between two
-#: regenerates of one commit), and such a rerun leaves what depends on it fresh
-JSON_DIGITS = 10
+#: significant digits of the numbers of a JSON part that a hash covers, so that a fit the same
+#: code makes again leaves what depends on it fresh: its inputs differ in their last bits (a
+#: worker's cone kernels, NumPy or numba, add the large cones' sums in different orders), which
+#: the nonlinear fits' optimizer carries to the 1e-8 level (two regenerates of one commit:
+#: Fig. 17's linear fits moved by up to 4e-14, the floor-power and saturating ones by up to
+#: 5.4e-8). Five digits is well above that and well below the fits' standard errors (1e-3 to
+#: 1e-1 of the values); a value that happens to lie on a rounding boundary still turns the
+#: folder stale (about 1 regenerate in 200, from those moves), which a remake answers
+JSON_DIGITS = 5
 
 
 def _rounded(value):

@@ -74,10 +74,12 @@ def test_hash_ignores_what_a_checkout_makes_by_itself(tmp_path):
     assert code_hash(folder, tmp_path) != before  # a string that looks like a comment is code
 
 
-def test_hash_sees_a_fit_that_moved_in_its_tenth_digit(tmp_path):
+def test_hash_sees_a_fit_that_moved_beyond_its_optimizer_tolerance(tmp_path):
     folder = _tree(tmp_path)
     before = code_hash(folder, tmp_path)
-    (tmp_path / "data" / "fit.json").write_text(json.dumps({"extras": {"fit": {"a": 1.0 + 2e-9}}}))
+    (tmp_path / "data" / "fit.json").write_text(json.dumps({"extras": {"fit": {"a": 1.0 + 5e-8}}}))
+    assert code_hash(folder, tmp_path) == before  # a nonlinear fit made again by the same code
+    (tmp_path / "data" / "fit.json").write_text(json.dumps({"extras": {"fit": {"a": 1.0 + 1e-4}}}))
     assert code_hash(folder, tmp_path) != before
 
 
