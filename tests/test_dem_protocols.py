@@ -64,7 +64,6 @@ def test_a_cached_run_measured_by_other_code_is_measured_again_from_its_dumps(tm
     assert run_one(cfg, tmp_path, noise_seeds=[])["stages"] == result["stages"]
 
 
-
 def test_noise_errors_count_only_optimal_solves(monkeypatch):
     """A noise draw whose solve is not optimal gives no f_e: the mean is over the others, and
     the report says how many were optimal."""

@@ -352,11 +352,30 @@ def _noise_lines(frame: "pd.DataFrame", runs: list[dict[str, Any]]) -> list[str]
     return lines
 
 
+def _failed_and_stopped(runs: list[dict[str, Any]]) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
+    """(runs not done, runs LIGGGHTS stopped before their last stage)."""
+    return ([r for r in runs if not r.get("ok")],
+            [r for r in runs if r.get("ok") and (r.get("stopped") or r.get("not_dumped"))])
+
+
+def incomplete(runs: list[dict[str, Any]], frame: "pd.DataFrame") -> list[str]:
+    """One line per run the study lacks (not done, or stopped before its last stage) and per
+    state whose noise draws had no optimal solve: empty when the study is complete."""
+    failed, stopped = _failed_and_stopped(runs)
+    lines = [f"not done: {r.get('protocol')} {r.get('geometry')} seed {r.get('seed')}: "
+             f"{r['error'].splitlines()[0]}" for r in failed]
+    lines += [f"stopped: {r['protocol']} {r['geometry']} seed {r['seed']}: "
+              f"{r.get('stopped') or 'stopped by hand after its last dumped stage'}" for r in stopped]
+    if "n_optimal" in frame:
+        lines += [f"no optimal solve under noise: {row['protocol']} {row['geometry']} seed {row['seed']}"
+                  for _, row in frame[frame["n_optimal"] == 0].iterrows()]
+    return lines
+
+
 def _unfinished_lines(runs: list[dict[str, Any]]) -> list[str]:
     """The README's lists of runs LIGGGHTS stopped (with their dumped stages) and runs not done."""
     lines: list[str] = []
-    failed = [r for r in runs if not r.get("ok")]
-    stopped = [r for r in runs if r.get("ok") and (r.get("stopped") or r.get("not_dumped"))]
+    failed, stopped = _failed_and_stopped(runs)
     if stopped:
         lines += ["", "## Runs LIGGGHTS did not finish (their dumped stages are above)", ""]
         lines += [f"- {r['protocol']} {r['geometry']} seed {r['seed']}: {len(r['stages'])} of "

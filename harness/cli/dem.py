@@ -142,7 +142,7 @@ def _protocols(args: argparse.Namespace) -> int:
 
     from .dataset import SHIPPED
     from ..errors import EXIT_INCOMPLETE, EXIT_OK
-    from ..analysis.dem_protocols import collect, run_study, study_code_hash, write_report
+    from ..analysis.dem_protocols import collect, incomplete, run_study, study_code_hash, write_report
     from ..dem.runner import DEFAULT_CACHE
 
     started, made_from = time.perf_counter(), study_code_hash()
@@ -155,16 +155,7 @@ def _protocols(args: argparse.Namespace) -> int:
     command = "harness " + " ".join(shlex.quote(a) for a in sys.argv[1:])
     out = write_report(frame, runs, args.out, command, code_hash=made_from, seconds=time.perf_counter() - started)
     print(f"{len(frame)} states from {sum(r.get('ok', False) for r in runs)} runs -> {out / 'README.md'}")
-    incomplete = []
-    for r in runs:
-        what = f"{r.get('protocol')} {r.get('geometry')} seed {r.get('seed')}"
-        if not r.get("ok"):
-            incomplete.append(f"not done: {what}: {r['error'].splitlines()[0]}")
-        elif r.get("stopped"):
-            incomplete.append(f"stopped: {what}: {r['stopped']}")
-    if "n_optimal" in frame:
-        for _, row in frame[frame["n_optimal"] == 0].iterrows():
-            incomplete.append(f"no optimal solve under noise: {row['protocol']} {row['geometry']} seed {row['seed']}")
-    for line in incomplete:
+    lacking = incomplete(runs, frame)
+    for line in lacking:
         print(f"  {line}", file=sys.stderr)
-    return EXIT_INCOMPLETE if incomplete else EXIT_OK
+    return EXIT_INCOMPLETE if lacking else EXIT_OK
